@@ -10,7 +10,7 @@ with ``--resume`` finds the cases already done. The file format (every key, unit
 
     [campaign]   name = "ci", description = "...", seed = 0
     [base]       scene tables merged into every case ([base.fluid], [base.lbm], [base.materials.sand], ...)
-    [[packing]]  name, method = "lattice" | "cloud" | "file", arrangement = "sc" | "bcc", cells, n_grains,
+    [[packing]]  name, method = "lattice" | "cloud" | "dem" | "file", arrangement = "sc" | "bcc", cells, n_grains,
                  distribution = "uniform" | "constant" | "sieve", D50, spread | d_min, d_max | sieve_d,
                  sieve_passing, porosity, jitter, seeds = [...], file (method "file")
     [wetting]    angles = [[theta_drying, theta_wetting], ...]      # degrees (receding, advancing)
@@ -53,7 +53,7 @@ import numpy as np
 from rev2dike.errors import InputError, InstabilityError, require
 from rev2dike.tomlspec import number as _num, table as _table
 
-METHODS = ("lattice", "cloud", "file")
+METHODS = ("lattice", "cloud", "dem", "file")
 ARRANGEMENTS = ("sc", "bcc")
 DISTRIBUTIONS = ("constant", "uniform", "sieve")
 PATH_KINDS = ("main_drying", "main_wetting", "main_loop", "scanning")
@@ -314,7 +314,7 @@ def _parse_packing(i: int, p: dict, base_dir: Path) -> PackingSpec:
                 ">= 2 for a simple-cubic lattice (one grain would only touch its own images)")
     else:
         require("arrangement" not in p and "cells" not in p and "jitter" not in p, nm, sorted(p),
-                "no arrangement/cells/jitter for method 'cloud'")
+                f"no arrangement/cells/jitter for method {method!r}")
         n = _num(p, "n_grains", nm, lo=2, hi=10**6, integer=True)
     porosity = _num(p, "porosity", nm, lo=0, hi=1, lo_open=True, hi_open=True)
     spec = PackingSpec(name, method, arrangement, cells, n, dist, d_min, d_max, sd, sp, porosity, jitter,
@@ -329,9 +329,12 @@ def min_porosity(spec: PackingSpec) -> float:
     lattice: the nearest-neighbour distance a_nn (a for sc, a sqrt(3)/2 for bcc, a = cell pitch) shrinks by at
     most 2 jitter a per axis, so a (1 - 2 jitter) k >= D_max with k = 1 (sc) or sqrt(3)/2 (bcc); the solid volume
     is taken at the mean grain volume of the distribution. cloud: random sequential addition jams near a solid
-    fraction of 0.38 (rev_sim.dem.packing.cloud_box accepts up to 0.35)."""
+    fraction of 0.38 (rev_sim.dem.packing.cloud_box accepts up to 0.35). dem: frictionless random close packing
+    (solid fraction ~0.64; rev_sim.dem.packing.periodic_packing)."""
     if spec.method == "cloud":
         return 0.65
+    if spec.method == "dem":
+        return 0.36
     k = 1.0 if spec.arrangement == "sc" else math.sqrt(3) / 2
     a_min = spec.d_max / (k * (1 - 2 * spec.jitter))
     vs = _mean_grain_volume(spec) * (1 if spec.arrangement == "sc" else 2)
@@ -350,10 +353,13 @@ def _mean_grain_volume(spec: PackingSpec) -> float:
 
 def _check_porosity(spec: PackingSpec, nm: str) -> None:
     nmin = min_porosity(spec)
-    hint = ("random sequential addition jams near a solid fraction of 0.38; use method = 'lattice' or a DEM "
-            "packing (method = 'file')") if spec.method == "cloud" else \
-        (f"grains of D_max = {spec.d_max:.4g} m do not fit a {spec.arrangement} lattice with jitter {spec.jitter:g} "
-         "at this porosity: lower jitter, use 'bcc', narrow the size distribution or raise the porosity")
+    hints = {"cloud": "random sequential addition jams near a solid fraction of 0.38; use method = 'dem' "
+                      "(periodic DEM compaction) or 'lattice'",
+             "dem": "a frictionless periodic DEM compaction jams near a solid fraction of 0.64 (random close "
+                    "packing)"}
+    hint = hints.get(spec.method) or (
+        f"grains of D_max = {spec.d_max:.4g} m do not fit a {spec.arrangement} lattice with jitter {spec.jitter:g} "
+        "at this porosity: lower jitter, use 'bcc', narrow the size distribution or raise the porosity")
     require(spec.porosity >= nmin, f"{nm}.porosity", spec.porosity,
             f"a porosity >= {nmin:.4f} (the densest a {spec.method}"
             f"{' ' + spec.arrangement if spec.method == 'lattice' else ''} packing of this size distribution can be)",
@@ -508,6 +514,13 @@ def make_grains(spec: PackingSpec, seed: int) -> Grains:
         # largest grains on the sites with the most room: keep the order random but check the fit below
         x = sites + rng.uniform(-spec.jitter, spec.jitter, sites.shape) * a
         c = np.mod(x, L)
+    elif spec.method == "dem":
+        from rev_sim.dem.packing import periodic_packing
+
+        c, r, L, n_out = periodic_packing(d, spec.porosity, rng, device="cpu")
+        g = Grains(c, r, np.full(3, L), "periodic", n_out)
+        _check_overlap(g, spec.name)
+        return g
     else:
         from rev_sim.dem.packing import random_cloud
 

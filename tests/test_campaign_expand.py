@@ -103,6 +103,11 @@ BAD = [
      "a porosity >= 0.5368"),  # 1 - (pi/6) (1 - 2 x 0.02)^3
     ("cloud too dense", [(r'^method = "lattice"\narrangement = "sc"\ncells = 2', 'method = "cloud"\nn_grains = 8'),
                          (r"^jitter = 0.02\n", "")], "packing[0].porosity", "a porosity >= 0.65"),
+    ("dem beyond random close packing", [(r'^method = "lattice"\narrangement = "sc"\ncells = 2', 'method = "dem"\nn_grains = 8'),
+                                         (r"^jitter = 0.02\n", ""), (r"^porosity = 0.64", "porosity = 0.30")],
+     "packing[0].porosity", "a porosity >= 0.36"),
+    ("dem with a lattice key", [(r'^method = "lattice"', 'method = "dem"\nn_grains = 8')], "packing[0]",
+     "no arrangement/cells/jitter for method 'dem'"),
     ("S_r above 1", [(r"^S_r_max = 0.4", "S_r_max = 1.2")], "path[0].S_r_max", "<= 1"),
     ("reversal outside (0, 1)", [(r'^kind = "main_wetting"\nS_r_max = 0.4', 'kind = "scanning"\nreversals = [0.5, -0.1]')],
      "path[0].reversals[1]", "an S_r in (0, 1)"),
@@ -198,6 +203,36 @@ def test_shipped_ci_dataset_matches_its_campaign_and_card():
 
 def test_gpu_campaign_fits_the_lent_machine():
     cases = C.expand(C.load_campaign(ROOT / "examples" / "campaign-gpu.toml"))
-    assert len(cases) == 12 and all(c.n_grains == 128 for c in cases)
+    assert len(cases) == 8 and all(c.n_grains == 200 for c in cases)
     est = C.estimate(cases, "cuda:0")
     assert est["max_memory_bytes"] < 4e9 and max(r["seconds"] for r in est["cases"]) < 300
+
+
+def test_dem_packing_is_dense_disordered_and_reproducible():
+    # periodic DEM compaction (frictionless, affine) to porosity 0.45: no overlap (radii shrunk by the largest
+    # elastic overlap), the target porosity to 1e-3, many near contacts (what gives a falling SWCC: sec. 6.4),
+    # the same grains for the same seed, others for another seed
+    from scipy.spatial import cKDTree
+
+    from rev_sim.dem.packing import SizeDistribution, periodic_packing
+
+    def make(seed):
+        rng = np.random.default_rng(seed)
+        d = SizeDistribution.uniform(0.8e-4, 1.2e-4).sample(40, rng)
+        return periodic_packing(d, 0.45, rng, relax_steps=500)
+
+    c, r, L, n = make(1)
+    assert abs(n - 0.45) < 1e-3 and n >= 0.45
+    assert np.all((c >= 0) & (c < L))
+    tree = cKDTree(c, boxsize=L)
+    pairs = tree.query_pairs(2 * r.max(), output_type="ndarray")
+    dd = c[pairs[:, 1]] - c[pairs[:, 0]]
+    dd -= L * np.round(dd / L)
+    gap = (np.linalg.norm(dd, axis=1) - r[pairs[:, 0]] - r[pairs[:, 1]]) / np.median(2 * r)
+    assert gap.min() > 0
+    assert 2 * np.sum(gap < 0.05) / len(r) >= 2.0, "fewer than 2 near contacts (gap < 0.05 D50) per grain"
+    c2, r2, L2, _ = make(1)
+    np.testing.assert_array_equal(c, c2)
+    np.testing.assert_array_equal(r, r2)
+    c3, _, _, _ = make(2)
+    assert not np.allclose(np.sort(c3[:, 0]), np.sort(c[:, 0]))

@@ -306,3 +306,58 @@ def isotropic_packing(n: int, dist: SizeDistribution, material: Material | None 
                  seed=seed, material=material.to_dict(), info=info,
                  history={k: np.asarray(v, float) for k, v in hist.items()})
     return (pk, s) if return_system else pk
+
+
+def periodic_packing(diameters, porosity: float, rng: np.random.Generator, *, material: Material | None = None,
+                     friction_deg: float = 0.0, strain_per_step: float = 5e-4, relax_steps: int = 2000,
+                     damping: float = 0.3, device: str = "cpu"):
+    """A dense disordered packing in a periodic cell (no walls, no wall effects): a loose lattice cloud at solid
+    fraction <= 0.25 is compressed affinely (``scale_cell``, ``strain_per_step`` per step, Cundall ``damping``) to the
+    solid fraction 1 - ``porosity`` with ``friction_deg`` at the contacts (0: frictionless, the densest random
+    packing, porosity ~0.36), then relaxed for ``relax_steps`` steps at that volume. Grains end close to their
+    neighbours (many gaps below 0.05 D50, some contacts), unlike a random sequential addition cloud (porosity >=
+    0.65). The few remaining contact overlaps (elastic, ~1e-4 D) are removed by shrinking all radii by the largest
+    one, so the grains never overlap (the reported porosity includes that shrink).
+
+    Returns (centres (N, 3) in [0, L)^3, radii (N,), L, porosity). Deterministic for a given ``rng`` state; run
+    on ``cpu`` so that a campaign case is the same packing on every device."""
+    from dataclasses import replace
+
+    from scipy.spatial import cKDTree
+
+    from rev_sim.dem.system import DEMSystem
+
+    d = np.asarray(diameters, float)
+    require(math.isfinite(porosity) and 0.36 <= porosity < 0.75, "packing.porosity", porosity,
+            "a porosity in [0.36, 0.75) for a DEM periodic packing (frictionless random close packing ~0.36)")
+    require(d.size >= 8, "packing.n_grains", d.size, ">= 8 grains for a periodic DEM packing")
+    mat = replace(material or Material(), friction_deg=float(friction_deg))
+    vs = float(np.sum(math.pi / 6 * d ** 3))
+    # the loose start: solid fraction <= 0.25, and at least ceil(N^(1/3))^3 lattice sites of pitch D_max
+    L0 = max((vs / 0.25) ** (1 / 3), 1.001 * float(d.max()) * math.ceil(d.size ** (1 / 3) - 1e-9))
+    phi0, phi1 = vs / L0 ** 3, 1.0 - porosity
+    x = lattice_cloud(d, np.zeros(3), np.full(3, L0), rng)
+    perm = spatial_order(x, 2 * float(d.max()))
+    d, x = d[perm], x[perm]
+    s = DEMSystem(d / 2, x, mat, Domain.periodic_cell((0.0, 0.0, 0.0), (L0, L0, L0)), damping=damping,
+                  dt_safety=0.5, device=device)
+    f = 1.0 - strain_per_step
+    n_c = max(1, int(math.ceil(math.log((phi0 / phi1) ** (1 / 3)) / math.log(f))))
+    f_last = ((phi0 / phi1) ** (1 / 3)) / f ** (n_c - 1)   # lands exactly on the target volume
+    for k in range(n_c):
+        s.scale_cell(f if k < n_c - 1 else f_last)
+        s.step(1)
+    s.step(int(relax_steps))
+    L = float(s.L[0])
+    c = np.mod(s.positions(), L)
+    r = d / 2
+    tree = cKDTree(c, boxsize=L)
+    pairs = tree.query_pairs(2 * r.max(), output_type="ndarray")
+    if len(pairs):
+        dd = c[pairs[:, 1]] - c[pairs[:, 0]]
+        dd -= L * np.round(dd / L)
+        ratio = np.linalg.norm(dd, axis=1) / (r[pairs[:, 0]] + r[pairs[:, 1]])
+        shrink = min(1.0, float(ratio.min()) * (1.0 - 1e-6))
+        r = r * shrink
+    n_out = 1.0 - float(np.sum(4 / 3 * math.pi * r ** 3)) / L ** 3
+    return c, r, L, n_out
