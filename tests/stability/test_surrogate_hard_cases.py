@@ -134,19 +134,27 @@ def test_reversal_at_every_evaluation_stays_inside_the_main_loop(name):
             assert v.shape[0] == n and v.ndim <= 2, (key, v.shape)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="surrogate bug (issue #10 report): after a loop closure (model.pop_passed) "
-                   "a reversal restarts the scan off the curve -- S_r jumps by up to ~1e-3")
 @pytest.mark.parametrize("name", _models())
 def test_no_jump_at_a_reversal_after_a_loop_closure(name):
     m, soil = _get(name)
-    # dry to 3 kPa, wet to 1, dry to 2, wet to 0.8 (passes the reversal at 1 kPa: loop closed), dry to 1.5 (passes
-    # 1 kPa again): the point is on a scan without a target; now reverse at 1.5 kPa
+    # dry to 3 kPa, wet to 1, dry to 2, wet to 0.8 (passes the reversal at 1 kPa: loop 1-2 kPa closed and popped),
+    # dry to 1.5: a drying scan from 0.8 kPa; now reverse at 1.5 kPa. The new wetting scan starts on the point:
+    # S_r(1.5 kPa) is unchanged by the reversal and S_r is continuous just past it. (The first version of this test
+    # evaluated S_r(1.5 kPa) after wetting on to 0.75 kPa: that passes the reversal at 0.8 kPa, which closes the
+    # 0.8-1.5 loop and erases the 1.5 kPa reversal too, so the model is rightly back on the outer curve there.)
     st = m.initial_state(1, "drying", **soil)
     for s in (3000.0, 1000.0, 2000.0, 800.0, 1500.0):
         st = m.update(np.array([s]), st)
     S_before = m.Sr(np.array([1500.0]), st)[0]
-    st2 = m.update(np.array([750.0]), st)
+    st2 = m.update(np.array([1499.0]), st)
     assert m.Sr(np.array([1500.0]), st2)[0] == pytest.approx(S_before, abs=1e-9)
+    assert abs(m.Sr(np.array([1499.0]), st2)[0] - S_before) < 1e-4
+    # and the memory is path independent: one step to 0.75 kPa = the same path walked in 200 steps
+    one = m.update(np.array([750.0]), st)
+    walked = st
+    for s in np.linspace(1500.0, 750.0, 200)[1:]:
+        walked = m.update(np.array([s]), walked)
+    assert m.Sr(np.array([750.0]), one)[0] == pytest.approx(m.Sr(np.array([750.0]), walked)[0], abs=1e-9)
 
 
 @pytest.mark.parametrize("name", _models())
