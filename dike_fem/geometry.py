@@ -30,6 +30,8 @@ import numpy as np
 
 from rev2dike.errors import InputError, require
 
+MAX_HEIGHT_M = 100.0   # sanity bound on the dike height (m): catches a file written in mm
+
 ZONES = {"embankment": 1, "foundation": 2, "core": 3, "cover": 4, "drain": 5}
 BOUNDARIES = {"water_slope": 11, "crest": 12, "land_slope": 13, "land_surface": 14, "water_surface": 15,
               "base": 16, "left": 17, "right": 18}
@@ -120,6 +122,9 @@ class DikeGeometry:
         if self.outline is not None:
             _check_outline(self.outline, f"{prefix}.outline")
         H = self.crest_level
+        # lengths are metres: the highest river and sea dikes are ~15-30 m; 1000x that is a file written in mm
+        require(H <= MAX_HEIGHT_M, f"{prefix}.{'outline' if self.outline is not None else 'height'}", H,
+                f"a dike height in metres, <= {MAX_HEIGHT_M:g} m", "inconsistent units? lengths are in m, not mm")
         require(self.h_fine <= H / 4, f"{prefix}.h_fine", self.h_fine, f"<= height/4 = {H / 4:g} m")
         if self.berm_width > 0:
             require(0 < self.berm_height < self.height, f"{prefix}.berm_height", self.berm_height,

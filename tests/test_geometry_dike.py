@@ -95,6 +95,11 @@ def test_slope_tags_and_demo_mesh_file():
     (dict(core_top_width=8.0, core_height=4.9), "core_top_width"),
     (dict(foundation_extent_water=1.0), "foundation_extent_water"),
     (dict(height=-1.0), "height"),
+    # a dike written in mm (5 m -> 5000): refused by the height bound itself, with the units hint
+    (dict(height=5000.0, crest_width=4000.0, h_fine=500.0, h_coarse=2000.0, foundation_extent_water=20000.0,
+          foundation_extent_land=20000.0), "height"),
+    (dict(outline=[[0, 0], [20000, 0], [12000, 5000], [8000, 5000], [0, 0]], h_fine=500.0, h_coarse=2000.0),
+     "outline"),
 ])
 def test_bad_geometry(kw, field):
     from dike_fem.geometry import DikeGeometry
@@ -102,6 +107,8 @@ def test_bad_geometry(kw, field):
     with pytest.raises(InputError) as e:
         DikeGeometry(**kw).validate()
     assert field in e.value.field
+    if kw.get("height", 0) > 1000 or kw.get("h_fine") == 500.0:
+        assert "not mm" in str(e.value)
 
 
 def test_outline_dike_builds():
