@@ -227,9 +227,12 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
             require(bool(inside), "grains.centres", "outside", "grains inside the box [0, size]")
     mname = gr.get("material")
     if len(rad) and mname is None:
+        require(len(mats) <= 1, "grains.material", None,
+                "the name of one of the materials defined: " + ", ".join(mats),
+                "several [materials.NAME] tables and no grains.material: which one do the grains use?")
         if len(mats) == 1:
             mname = next(iter(mats))
-        else:
+        else:   # no [materials] table at all: the documented default (density 2600, young 110e6, ...)
             mats.setdefault("default", Material("default"))
             mname = "default"
     if mname is not None:
@@ -367,7 +370,8 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
         procs.append(Process(pk, target_S_r=ts, target_volume=tv,
                              increments=_num(p, "increments", nm, 10, lo=1, integer=True), relax_steps=relax))
     ou = _table(d.get("output", {}), "output", _ALLOWED["output"])
-    output = {"vtk": bool(ou.get("vtk", False)), "every": _num(ou, "every", "output", 1, lo=1, integer=True)}
+    require(isinstance(ou.get("vtk", False), bool), "output.vtk", ou.get("vtk"), "true or false")
+    output = {"vtk": ou.get("vtk", False), "every": _num(ou, "every", "output", 1, lo=1, integer=True)}
     s = Scene(name, seed, kind, np.asarray(size, np.float64), dx, cen, rad, material, fixed, fluid, th_d, th_w, lbm,
               coupling, confinement, initial, procs, output, text, mats, dem)
     if s.plan()["dem"]:

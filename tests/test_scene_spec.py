@@ -78,11 +78,17 @@ def test_plan_builds_only_what_is_needed():
     ("centres = [[0.7e-3,", "centres = [[0.1e-3,", "grains.centres"),               # grain outside the box
     ("[[0.7e-3, 1.2e-3, 0.8e-3], [1.7e-3", "[[0.7e-3, 1.2e-3], [1.7e-3", "grains.centres"),  # not triples
     ("radii = [4.0e-4, 5.0e-4]", 'radii = ["4e-4", "big"]', "grains.radii"),          # not numbers
+    # two materials and none chosen for the grains: refused (was: a silent built-in default)
+    ('material = "glass"\n', "", "grains.material"),
+    ("[scene]", '[output]\nvtk = "no"\n[scene]', "output.vtk"),                   # a string read as true
 ])
 def test_bad_input_is_named(old, new, field):
     assert old in BASE
+    text = BASE.replace(old, new, 1)
+    if field == "grains.material" and new == "":
+        text = text.replace("[materials.glass]", "[materials.sand]\ndensity = 2650\n[materials.glass]")
     with pytest.raises(InputError) as e:
-        parse_scene(BASE.replace(old, new, 1))
+        parse_scene(text)
     assert e.value.field == field, str(e.value)
 
 
