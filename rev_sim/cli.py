@@ -62,7 +62,9 @@ def _rev_run(args) -> int:
           f"water-volume drift {res.max_drift:.2e}")
     for s in res.states:
         print(f"  {s.kind:12s} dir {s.direction:+d}  S_r {s.S_r:.4f}  s {s.suction:10.4g} Pa  "
-              f"p_cap {s.p_cap:10.4g} Pa  chi {s.chi:7.3f}  water {s.n_water:3d} air {s.n_air:3d} "
+              f"p_cap {s.p_cap:10.4g} Pa  "
+              + (f"p_cap_dw {s.p_cap_dw:10.4g} Pa  " if s.sigma_cap_dw is not None else "")
+              + f"chi {s.chi:7.3f}  water {s.n_water:3d} air {s.n_air:3d} "
               f"bridges {s.n_bridges:3d} trapped {s.n_trapped:3d}  {s.regime}"
               + (f"  t {s.time_s * 1e3:8.3f} ms  height {s.height * 1e3:.3f} mm  max move "
                  f"{s.max_displacement * 1e3:.3f} mm" if sc.plan()["dem"] else ""))
@@ -92,16 +94,23 @@ def _figure(png: Path, ncols: int, width: float, n_colours: int):
 
 
 def plot_rev(ds, png: Path) -> Path:
-    """SWCC loops, p_cap(S_r), chi(S_r) and cluster counts of every case of a dataset."""
+    """SWCC loops, p_cap(S_r), chi(S_r) and cluster counts of every case of a dataset; where the cases hold the
+    Duriez-Wan p_cap_dw (Eq. 1.48, optional field) it is drawn over p_cap(S_r) (open circles, as thesis
+    Fig. 6.27) and against p_cap in a fifth panel."""
     ids = ds.case_ids(status=None)
-    with _figure(png, 4, 19, len(ids)) as (ax, cmap):
-        for k, cid in enumerate(ids):
-            r = ds.read_case(cid)
+    recs = [ds.read_case(cid) for cid in ids]
+    has_dw = any(r.p_cap_dw is not None and len(r.p_cap_dw) for r in recs)
+    with _figure(png, 5 if has_dw else 4, 23 if has_dw else 19, len(ids)) as (ax, cmap):
+        for k, (cid, r) in enumerate(zip(ids, recs)):
             c = cmap(k)
             for sl in r.segments():
                 ls = "-" if r.direction[sl][0] < 0 else "--"
                 ax[0].plot(r.S_r[sl], r.suction[sl] / 1e3, ls, color=c, marker=".", lw=1)
                 ax[1].plot(r.S_r[sl], r.p_cap[sl] / 1e3, ls, color=c, marker=".", lw=1)
+                if r.p_cap_dw is not None and len(r.p_cap_dw):
+                    ax[1].plot(r.S_r[sl], r.p_cap_dw[sl] / 1e3, ls, color=c, marker="o", mfc="none", ms=4, lw=0.6)
+                    ax[4].plot(r.p_cap[sl] / 1e3, r.p_cap_dw[sl] / 1e3, "o" if r.direction[sl][0] < 0 else "s",
+                               color=c, mfc="none", ms=4)
                 ax[2].plot(r.S_r[sl], r.chi[sl], ls, color=c, marker=".", lw=1)
                 ax[3].plot(r.S_r[sl], r.n_water_clusters[sl], ls, color=c, marker="o", ms=3, lw=1)
                 ax[3].plot(r.S_r[sl], r.n_air_clusters[sl], ls, color=c, marker="x", ms=3, lw=1)
@@ -111,6 +120,12 @@ def plot_rev(ds, png: Path) -> Path:
         ax[2].set(xlabel="S_r", ylabel="chi", title="Bishop chi (Eq. 5.18)")
         ax[2].plot([0, 1], [0, 1], ":", color="grey", lw=0.8, label="chi = S_r")
         ax[3].set(xlabel="S_r", ylabel="clusters", title="water (o) and air (x) clusters")
+        if has_dw:
+            ax[1].set_title("p_cap (Eq. 5.16, dots), Duriez-Wan (Eq. 1.48, circles)")
+            lim = [min(ax[4].get_xlim()[0], ax[4].get_ylim()[0]), max(ax[4].get_xlim()[1], ax[4].get_ylim()[1])]
+            ax[4].plot(lim, lim, ":", color="grey", lw=0.8)
+            ax[4].set(xlabel="p_cap (Eq. 5.16) [kPa]", ylabel="p_cap_dw (Eq. 1.48) [kPa]",
+                      title="Duriez-Wan vs numerical (o drying, s wetting)")
         if len(ids) <= 12:
             ax[0].legend(fontsize=6)
     return png

@@ -14,6 +14,9 @@ appended to)::
                                S_r, porosity, suction [Pa], p_cap [Pa], chi, direction (+1 wetting, -1 drying),
                                sigma_cont, sigma_tot, sigma_cap [Pa, N x 3 x 3], n_water_clusters, n_air_clusters,
                                regime, s_star = s D50 / gamma, p_cap_star = p_cap D50 / gamma
+                           optional (``OPTIONAL_FIELDS``, written since 2026-12 within version 2, absent from
+                           older files; readers give None): p_cap_dw [Pa], sigma_cap_dw [Pa, N x 3 x 3], the
+                           Duriez-Wan analytical capillary stress (Eq. 1.48, ``rev_sim.duriez_wan``)
     /index                 compound table, one row per complete case (fast filtering without opening groups)
 
 A "triaxial" case (version 2, :class:`TriaxialRecord`) holds a stress path instead: ``TRIAXIAL_FIELDS`` along the
@@ -68,6 +71,14 @@ PATH_FIELDS: dict[str, tuple[tuple[int, ...], str, str, str]] = {
     "n_water_clusters": ((), "i", "-", "connected water components"),
     "n_air_clusters": ((), "i", "-", "connected air components"),
     "regime": ((), "i", "-", "index into regime_names"),
+}
+# optional path fields of a hydraulic case: written when the record has them, checked when present, not part of
+# content_hash (so the hashes of files written before them are unchanged); no schema-version bump: a version 2
+# reader that does not know them ignores the extra datasets
+OPTIONAL_FIELDS: dict[str, tuple[tuple[int, ...], str, str, str]] = {
+    "p_cap_dw": ((), "f", "Pa", "Duriez-Wan analytical mean capillary stress tr(sigma_cap_dw)/3 (Eq. 1.48)"),
+    "sigma_cap_dw": ((3, 3), "f", "Pa", "Duriez-Wan analytical capillary stress (Eqs. 1.48-1.49), attractive > 0 "
+                     "(the sign of sigma_cap)"),
 }
 DERIVED_FIELDS = {
     "s_star": ((), "f", "-", "dimensionless suction s D50 / gamma"),
@@ -152,6 +163,8 @@ class CaseRecord:
     git_hash: str = ""
     id: str = ""
     extra: dict = field(default_factory=dict)
+    p_cap_dw: np.ndarray | None = None       # optional (OPTIONAL_FIELDS): Duriez-Wan, Eq. 1.48
+    sigma_cap_dw: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(np.asarray(self.S_r).shape[0])
@@ -379,6 +392,16 @@ def _problems_of_case(cid: str, g_or_rec, *, from_file: bool) -> list[str]:
         if np.any(r > 1e-6 * scale):
             i = int(np.argmax(r))
             P.append(f"case {cid}: field p_cap = {pc[i]:.6g} Pa at index {i}: expected tr(sigma_cap)/3 = {tr[i]:.6g} Pa")
+    opt = {n: f for n, f in OPTIONAL_FIELDS.items() if get(n) is not None}
+    if opt:
+        oarr, No = _check_fields(cid, get, opt, P)
+        if No is not None and No != N:
+            P.append(f"case {cid}: optional fields {sorted(opt)} have {No} states: expected {N}")
+        elif "p_cap_dw" in oarr and "sigma_cap_dw" in oarr:
+            r = np.abs(np.trace(oarr["sigma_cap_dw"], axis1=1, axis2=2) / 3.0 - oarr["p_cap_dw"])
+            if np.any(r > 1e-6 * max(float(np.abs(oarr["sigma_cap_dw"]).max(initial=0.0)), 1.0)):
+                i = int(np.argmax(r))
+                P.append(f"case {cid}: field p_cap_dw at index {i}: expected tr(sigma_cap_dw)/3")
     if from_file:
         D50, gamma = attr("D50"), attr("gamma")
         for dname, src in (("s_star", "suction"), ("p_cap_star", "p_cap")):
@@ -586,6 +609,11 @@ class DatasetWriter:
             a = np.asarray(a, dtype=np.float64 if kind == "f" else (np.int8 if name in ("direction", "regime") else np.int64))
             ds = g.create_dataset(name, data=a, compression="gzip" if a.size > 4096 else None)
             ds.attrs["unit"], ds.attrs["description"] = unit, desc
+        for name, (tail, kind, unit, desc) in OPTIONAL_FIELDS.items():
+            a = getattr(rec, name, None)
+            if a is not None:
+                ds = g.create_dataset(name, data=np.asarray(a, dtype=np.float64))
+                ds.attrs["unit"], ds.attrs["description"] = unit, desc
         if rec.S_r is not None:  # also for a failed case of 0 states (the validator requires both)
             for name, src in (("s_star", "suction"), ("p_cap_star", "p_cap")):
                 ds = g.create_dataset(name, data=np.asarray(getattr(rec, src), np.float64) * rec.D50 / rec.gamma)
@@ -810,6 +838,8 @@ class Dataset:
             return TriaxialRecord(id=case_id, **kw)
         kw = {}
         for name in PATH_FIELDS:
+            kw[name] = g[name][()] if name in g else None
+        for name in OPTIONAL_FIELDS:
             kw[name] = g[name][()] if name in g else None
         for name in CONSTANTS:
             kw[name] = float(g.attrs[name])

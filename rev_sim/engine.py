@@ -76,6 +76,8 @@ class State:
     kinetic_energy: float = 0.0      # J, DEM
     time_s: float = 0.0              # physical time of the DEM (s)
     p_cap_forces: float = 0.0        # Pa, tr of the moment-form capillary stress / 3 (moving grains)
+    p_cap_dw: float = float("nan")   # Pa, Duriez-Wan analytical p_cap (Eq. 1.48; rev_sim.duriez_wan), NaN: off
+    sigma_cap_dw: np.ndarray | None = None
 
 
 @dataclass
@@ -123,6 +125,9 @@ class RunResult:
             theta_drying=sc.theta_drying, theta_wetting=sc.theta_wetting, scene_toml=sc.text, seed=sc.seed,
             device=getattr(self, "device", ""), wall_s=self.wall_s, status=self.status, diagnosis=self.diagnosis,
             code_version=code_version())
+        if N and all(s.sigma_cap_dw is not None for s in st):   # optional fields (rev_sim.dataset.OPTIONAL_FIELDS)
+            rec.p_cap_dw = self.array("p_cap_dw")
+            rec.sigma_cap_dw = np.array([s.sigma_cap_dw for s in st])
         if N:
             rec.extra = {"water_volume_m3": self.array("water_volume"), "water_content": self.array("water_content"),
                          "n_bridges": self.array("n_bridges"), "n_trapped_bubbles": self.array("n_trapped"),
@@ -161,11 +166,15 @@ def voxelize(shape, centres_lu, radii_lu, periodic: bool) -> np.ndarray:
 
 
 class REVEngine:
-    """Runs a scene. ``device``: Warp device string; ``snapshot_dir``: where VTK snapshots go (output.vtk)."""
+    """Runs a scene. ``device``: Warp device string; ``snapshot_dir``: where VTK snapshots go (output.vtk);
+    ``duriez_wan``: also record the Duriez-Wan analytical p_cap (``p_cap_dw``, host numpy, docs/rev.md); None: the
+    scene's ``output.duriez_wan``."""
 
     def __init__(self, scene: Scene, device: str = "cpu", snapshot_dir: str | Path | None = None,
-                 progress_desc: str | None = None):
+                 progress_desc: str | None = None, duriez_wan: bool | None = None):
         plan = scene.plan()
+        self.duriez_wan = bool(scene.output.get("duriez_wan", True) if duriez_wan is None else duriez_wan)
+        self.theta_now = scene.theta_drying   # the contact angle the solver imposes (built with theta_drying)
         self.scene, self.device, self.plan = scene, device, plan
         self.snapshot_dir = Path(snapshot_dir) if snapshot_dir else None
         self.desc = progress_desc or scene.name
@@ -254,6 +263,8 @@ class REVEngine:
             stot = self.dem.sigma_tot() if self.dem is not None else z
             scont = self.dem.sigma_cont(V) if self.dem is not None else z
             scap = scont - stot    # Eq. 5.12: ~0 dry at rest (the self-weight of the pile, thesis section 5.4.1)
+            if self.duriez_wan:   # no water: every term of Eq. 1.48 is zero
+                mech.update(p_cap_dw=0.0, sigma_cap_dw=np.zeros((3, 3)))
             return State(proc, kind, self.direction, 0.0, por, 0.0, 0.0, 0.0, 0.0, scont, stot, scap,
                          float(np.trace(scap) / 3.0), 0.0, 0,
                          1, 0, 0, 0, "dry", np.zeros((n_g, 3)), steps, converged, **mech)
@@ -276,8 +287,14 @@ class REVEngine:
                 if np.isfinite(cl["p_water"]).any() else 0.0
             gf = solver_forces(self.sim, p_ref=float(p_ref)).to_si(self.units)
             F = gf.F
-            # periodic-safe capillary stress: moments of the face forces about each grain (minimum image)
-            scap = M.capillary_stress_from_moments(gf.M, V)
+            # periodic-safe capillary stress: moments of the face forces about each grain (minimum image, the grain
+            # part of Eq. 1.48) plus the liquid part s V_l I + gamma mu_Snw (average-stress theorem on the liquid):
+            # together the branch-vector tensor -sum x_p (x) F_p / V, i.e. -sigma_cont of Eq. 5.15 once contacts
+            # carry the capillary forces (the grain part alone is 63-92 % of it on doublets: docs/rev.md)
+            from rev_sim.duriez_wan import liquid_part
+
+            scap = M.capillary_stress_from_moments(gf.M, V) + liquid_part(phi, solid, sc.dx, sc.lbm["W"], s,
+                                                                          sc.fluid["gamma"], V, periodic=per)
         else:
             F = np.zeros((n_g, 3))
         if self.dem is not None:   # moving grains: the contacts and the walls are measured, not inferred
@@ -297,6 +314,10 @@ class REVEngine:
             chi = M.bishop_chi(scont, stot, s)
             if not math.isfinite(chi):
                 chi = 0.0
+        if self.duriez_wan:   # Eq. 1.48 from the geometry, the suction and gamma (rev_sim.duriez_wan)
+            dw = M.capillary_stress_duriez_wan(phi, solid, self.c_lu, self.r_lu, sc.dx, sc.lbm["W"], s,
+                                               sc.fluid["gamma"], V, self.theta_now, periodic=per)
+            mech.update(p_cap_dw=dw.p_cap, sigma_cap_dw=dw.sigma)
         mg = max((len(g) for g in cl["grains"]), default=0)
         st = State(proc, kind, self.direction, S_r, por, por * S_r, self.units.volume_si(vw),
                    self.units.volume_si(self.intended), s, scont, stot, scap, p_cap, chi, cl["n_water"], cl["n_air"],
@@ -317,6 +338,7 @@ class REVEngine:
         from rev_sim.processes import apply_to_solver
 
         self.sim.set_contact_angle(theta)
+        self.theta_now = theta
         dV = v_target - self.sim.water_volume()
         apply_to_solver(self.sim, dV)
         self.intended = v_target

@@ -25,7 +25,7 @@ Layout (every length in m, stress in Pa, angle in degrees)::
     [initial]    kind = "dry" | "saturated" | "bridges" | "droplets",
                  gap_max = 1e-4, droplet_radius = 2e-4, droplets = [[x, y, z, r], ...]
     [[process]]  kind = "equilibrate" | "evaporate" | "condense" | "cycle", ...
-    [output]     vtk = false, every = 1
+    [output]     vtk = false, every = 1, duriez_wan = true
 
 Process keys: ``equilibrate``: steps; ``evaporate`` / ``condense``: target_S_r (or target_volume, m^3),
 increments (count), relax_steps; ``cycle``: reversals (S_r values, alternating drying/wetting starting with the
@@ -63,7 +63,7 @@ _ALLOWED = {
     "confinement": {"kind", "stress", "box"},
     "dem": {"gravity", "dt_safety"},
     "initial": {"kind", "gap_max", "droplet_radius", "droplets"},
-    "output": {"vtk", "every"},
+    "output": {"vtk", "every", "duriez_wan"},
     "equilibrate": {"kind", "steps"},
     "evaporate": {"kind", "target_S_r", "target_volume", "increments", "relax_steps"},
     "condense": {"kind", "target_S_r", "target_volume", "increments", "relax_steps"},
@@ -370,8 +370,10 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
         procs.append(Process(pk, target_S_r=ts, target_volume=tv,
                              increments=_num(p, "increments", nm, 10, lo=1, integer=True), relax_steps=relax))
     ou = _table(d.get("output", {}), "output", _ALLOWED["output"])
-    require(isinstance(ou.get("vtk", False), bool), "output.vtk", ou.get("vtk"), "true or false")
-    output = {"vtk": ou.get("vtk", False), "every": _num(ou, "every", "output", 1, lo=1, integer=True)}
+    for k in ("vtk", "duriez_wan"):
+        require(isinstance(ou.get(k, False), bool), f"output.{k}", ou.get(k), "true or false")
+    output = {"vtk": ou.get("vtk", False), "every": _num(ou, "every", "output", 1, lo=1, integer=True),
+              "duriez_wan": ou.get("duriez_wan", True)}
     s = Scene(name, seed, kind, np.asarray(size, np.float64), dx, cen, rad, material, fixed, fluid, th_d, th_w, lbm,
               coupling, confinement, initial, procs, output, text, mats, dem)
     if s.plan()["dem"]:
