@@ -7,7 +7,12 @@ Mixed form of Celia, Bouloutas & Zarba (1990), backward Euler in time::
 
 with the water content ``W`` (storage included), the capacity ``C = dW/dh`` and the conductivity ``K`` of
 :mod:`dike_fem.constitutive`, evaluated **at the quadrature points** (a basix quadrature element of degree
-``quadrature_degree``), where the hysteresis state of each point lives. With ``mass_lumping`` (default, P1) the
+``quadrature_degree``), where the hysteresis state of each point lives. How ``K`` gets there is
+``conductivity`` (P1): ``"loglinear"`` (default) interpolates ``ln K`` linearly between the vertex values and
+integrates it exactly over each simplex (``K_T = d! exp[ln K_0, .., ln K_d]``, the Kirchhoff mean of Gardner's K;
+a cell across the water table whose Gauss-rule mean of ``K(h_q)`` is larger takes that), ``"gauss"`` evaluates
+``K(h_q)`` at the Gauss points (~0 in a cell next to a very dry node: rain does not soak in, issue #8),
+``"interpolated"`` interpolates the vertex K linearly (the arithmetic cell mean on simplices: first order). With ``mass_lumping`` (default, P1) the
 storage term ``W``, ``C`` is evaluated at the cell vertices (the FFCx "vertex" rule: the row-sum lumped mass
 matrix, monotone at sharp fronts in dry soil), one point and one hysteresis state per (vertex, zone) pair.
 Each Newton iterate ``h^m`` solves::
@@ -108,6 +113,7 @@ class SeepageOptions:
     quadrature_degree: int = 2
     mass_lumping: bool = True          # P1 only: storage term at the vertices (monotone fronts in dry soil)
     linearization: str = "newton"      # "newton" | "picard" (Celia's modified Picard)
+    conductivity: str = "loglinear"    # "loglinear" | "gauss" | "interpolated" (docs/seepage.md, "Conductivity")
     dt_initial: float = 1.0
     dt_min: float = 1e-4
     dt_max: float = math.inf
@@ -134,6 +140,10 @@ class SeepageOptions:
                 "seepage.quadrature_degree", self.quadrature_degree, "an int in 1..8")
         require(self.linearization in ("newton", "picard"), "seepage.linearization", self.linearization,
                 "'newton' or 'picard'")
+        require(self.conductivity in ("gauss", "interpolated", "loglinear"), "seepage.conductivity",
+                self.conductivity, "'gauss' (K of the head at the Gauss points), 'interpolated' (K at the vertices, "
+                "interpolated linearly to the Gauss points) or 'loglinear' (ln K interpolated linearly from the "
+                "vertices, integrated exactly over the cell); the last two P1 simplices only, else 'gauss'")
         require(0 < self.dt_min <= self.dt_initial, "seepage.dt_min", self.dt_min, f"0 < dt_min <= dt_initial ({self.dt_initial})")
         require(self.dt_max >= self.dt_initial, "seepage.dt_max", self.dt_max, f">= dt_initial ({self.dt_initial})")
         require(self.newton_max_it >= 2, "seepage.newton_max_it", self.newton_max_it, "an int >= 2")
@@ -178,6 +188,69 @@ class _StepFailed(Exception):
 
 def _const_or_call(v, t: float) -> float:
     return float(v(t)) if callable(v) else float(v)
+
+
+def _exp_dd_series(sub: np.ndarray, fact: list) -> np.ndarray:
+    """``exp[sub_0..sub_k]`` per row by the Taylor series about the centre of the nodes (their spread <= 1)."""
+    k = sub.shape[1] - 1
+    c = 0.5 * (sub[:, 0] + sub[:, -1])
+    z = sub - c[:, None]
+    spread = float(np.max(sub[:, -1] - sub[:, 0], initial=0.0))
+    # |z| <= spread / 2: the terms h_j / (j + k)! fall below 1e-17 of the first by these j
+    n_terms = 0 if spread == 0.0 else 4 if spread < 1e-3 else 8 if spread < 0.05 else 18
+    # h_j(z_0..z_k), the complete homogeneous symmetric polynomials, by adding the variables one at a time
+    hj = [np.ones(sub.shape[0])] + [np.zeros(sub.shape[0]) for _ in range(n_terms)]
+    for v in range(k + 1):
+        zv = np.ascontiguousarray(z[:, v])
+        for j in range(1, n_terms + 1):
+            hj[j] += zv * hj[j - 1]
+    series = hj[n_terms] / fact[n_terms + k]
+    for j in range(n_terms - 1, -1, -1):
+        series = series + hj[j] / fact[j + k]
+    return np.exp(c) * series
+
+
+def exp_divided_difference(x: np.ndarray, tau: float = 1.0) -> np.ndarray:
+    """Divided difference ``exp[x_0, ..., x_m]`` of the exponential over each row of ``x`` (shape (N, m + 1)),
+    nodes in any order and possibly repeated (confluent: derivatives).
+
+    Stable for any spread: the nodes are sorted and shifted by their maximum (no overflow); the Newton table uses
+    the recursion ``f[x_i..x_j] = (f[x_i+1..x_j] - f[x_i..x_j-1]) / (x_j - x_i)`` where the spread
+    ``x_j - x_i > tau`` and the Taylor series about the centre ``c`` otherwise,
+    ``f[x_i..x_j] = e^c sum_n h_{n-k}(x - c) / n!`` (k = j - i; h: complete homogeneous symmetric polynomials).
+    Hermite-Genocchi: the mean of ``exp(l)`` over a d-simplex, l linear with vertex values x, is
+    ``d! exp[x_0, ..., x_d]`` (the conductivity "loglinear" of :class:`RichardsSolver`).
+    """
+    x = np.sort(np.asarray(x, dtype=float), axis=1)
+    n, m1 = x.shape
+    top = x[:, -1:].copy()
+    top[~np.isfinite(top)] = 0.0
+    y = x - top
+    fact = [float(math.factorial(k)) for k in range(18 + m1)]
+    out = np.empty(n)
+    spread = y[:, -1] - y[:, 0]
+    near = ~(spread > tau)
+    # rows of nodes within tau: the series at once, in groups of similar spread (fewer terms where tiny)
+    for sel in (near & (spread < 1e-3), near & (spread >= 1e-3) & (spread < 0.05), near & (spread >= 0.05)):
+        if sel.any():
+            out[sel] = _exp_dd_series(y[sel], fact)
+    far = np.flatnonzero(~near)
+    if far.size:
+        yf = y[far]
+        table = np.exp(yf)                                 # table[:, i] = f[y_i .. y_{i+k}] at level k
+        for k in range(1, m1):
+            lo, hi = yf[:, : m1 - k], yf[:, k:]
+            sp = hi - lo
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                nxt = (table[:, 1:] - table[:, :-1]) / sp
+            close = ~(sp > tau)
+            if close.any():
+                rows, cols = np.nonzero(close)
+                sub = np.stack([yf[rows, cols + j] for j in range(k + 1)], axis=1)
+                nxt[rows, cols] = _exp_dd_series(sub, fact)
+            table = nxt
+        out[far] = table[:, 0]
+    return out * np.exp(top[:, 0])
 
 
 class _QuadratureSet:
@@ -265,6 +338,11 @@ class RichardsSolver:
     head (float, m), :class:`Hydrostatic`, or a callable ``x -> h`` (x of shape (3, N)).
     All input is checked before anything is compiled.
     """
+
+    # conductivity "interpolated": the Newton term, "exact" (sum_i N_i K'(h_i) w_i, the vertex rule) or "gauss"
+    # ((sum_i N_i K'(h_i)) w at the Gauss points, an approximation); measured in docs/seepage.md
+    interpolated_jacobian = "exact"
+    loglinear_safeguard = True
 
     def __init__(self, mesh, materials: dict, cell_tags=None, facet_tags=None,
                  boundaries: SeepageBoundaries | None = None, scenario: HydraulicScenario | None = None,
@@ -384,6 +462,29 @@ class RichardsSolver:
             if self.lumped else self.qs
         self.W, self.W_n, self.C = (dolfinx.fem.Function(self.qm.Q) for _ in range(3))
         self.K, self.dK = (dolfinx.fem.Function(self.qs.Q) for _ in range(2))
+        # conductivity "interpolated": K, dK at the vertices (one hysteresis state per (vertex, zone); the lumped
+        # storage points when mass_lumping), mapped to the Gauss points by the P1 shape functions
+        simplex = mesh.basix_cell() in (basix.CellType.interval, basix.CellType.triangle,
+                                        basix.CellType.tetrahedron)
+        self.conductivity = opt.conductivity if (opt.degree == 1 and (simplex or opt.conductivity != "loglinear")) \
+            else "gauss"
+        if opt.conductivity != self.conductivity:
+            log.info("seepage.conductivity = %r is implemented for P1 (and 'loglinear' for simplices) only: "
+                        "degree %d on %s cells uses 'gauss' (K of the head at the Gauss points)", opt.conductivity,
+                        opt.degree, mesh.basix_cell().name)
+        self.qk, self.dKv = None, None
+        if self.conductivity in ("interpolated", "loglinear"):
+            self.qk = self.qm if self.lumped else \
+                _QuadratureSet(mesh, 1, self.h, self._materials, self.zone_of_cell, vertex=True)
+            p1 = basix.create_element(basix.ElementFamily.P, mesh.basix_cell(), 1)
+            # N[q, i] = N_i(X_q): basix numbers the P1 dofs like the reference vertices (basix.geometry), which is
+            # the order of the vertex quadrature points and of the cell's dofs in the dofmap (P1: no permutation)
+            self._N_gauss = p1.tabulate(0, self.qs.Q.element.interpolation_points)[0, :, :, 0].copy()
+            self._nv = self._N_gauss.shape[1]
+            pts, wts = basix.make_quadrature(mesh.basix_cell(), opt.quadrature_degree)
+            assert np.allclose(pts, self.qs.Q.element.interpolation_points), "quadrature points of the K space"
+            self._w_gauss = wts / wts.sum()
+            self.dKv = dolfinx.fem.Function(self.qk.Q)
 
         # constants
         self.idt = dolfinx.fem.Constant(mesh, PETSc.ScalarType(1.0))
@@ -396,8 +497,8 @@ class RichardsSolver:
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=self.facet_tags,
                          metadata={"quadrature_degree": max(2, 2 * opt.degree)})
         self.dx = dx
-        dxm = ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1}) \
-            if self.lumped else dx
+        dxv = ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1})
+        dxm = dxv if self.lumped else dx
         self.dxm = dxm
         v, w = ufl.TestFunction(V), ufl.TrialFunction(V)
         ez = ufl.as_vector([0.0] * (gdim - 1) + [1.0])
@@ -431,8 +532,20 @@ class RichardsSolver:
             self.F_form = dolfinx.fem.form(F_ext)
         else:
             self.F_form = None
+        if self.conductivity == "loglinear":
+            # per cell either the log-linear mean (its exact derivative on the vertex rule, dK_v) or K(h_q) at the
+            # Gauss points (dK there); each coefficient is zero in the cells of the other
+            J_dK = self.newton_c * (self.dKv * w * ufl.inner(Dgh, ufl.grad(v)) * dxv
+                                    + self.dK * w * ufl.inner(Dgh, ufl.grad(v)) * dx)
+        elif self.qk is not None and self.interpolated_jacobian == "exact":
+            # d/dh_j of int (sum_i N_i K(h_i)) (D grad(h + z)).grad(v) = int N_j K'(h_j) (..).grad(v): with grad h,
+            # grad v constant in a P1 simplex and int N_j = |T| / n_vertices, the vertex rule of dK_v w (..).grad(v)
+            # (exact on simplices; on quadrilaterals/hexahedra an approximation of the Jacobian only)
+            J_dK = self.newton_c * self.dKv * w * ufl.inner(Dgh, ufl.grad(v)) * dxv
+        else:   # "gauss": K'(h_q) at the Gauss points; "interpolated" + "gauss" Jacobian: (sum_i N_i dK_i) w
+            J_dK = self.newton_c * self.dK * w * ufl.inner(Dgh, ufl.grad(v)) * dx
         J = (self.C * self.idt * w * v * dxm + self.K * ufl.inner(ufl.dot(Dm, ufl.grad(w)), ufl.grad(v)) * dx
-             + self.newton_c * self.dK * w * ufl.inner(Dgh, ufl.grad(v)) * dx)
+             + J_dK)
         self.L_form = dolfinx.fem.form(-R)
         self.J_form = dolfinx.fem.form(J)
         self.vol_form = dolfinx.fem.form(self.W * dxm)
@@ -563,32 +676,78 @@ class RichardsSolver:
     def _sets(self) -> list:
         """Every quadrature set whose hysteresis state advances with the accepted steps."""
         out = list(self._observers.values())
-        return out + ([self.qm] if self.qm is not self.qs else [])
+        out += [self.qm] if self.qm is not self.qs else []
+        return out + ([self.qk] if self.qk is not None and all(self.qk is not o for o in out) else [])
+
+    def to_gauss(self, vertex_values: np.ndarray) -> np.ndarray:
+        """Vertex-point values (one per (vertex, zone) of the vertex set) interpolated linearly to the Gauss points
+        of each cell: ``a_q = sum_i N_i(X_q) a_i`` (cell-major layout of :attr:`qs`); conductivity "interpolated"."""
+        a = vertex_values[self.qk.expand].reshape(-1, self._nv)
+        return (a @ self._N_gauss.T).ravel()
+
+    def _loglinear(self, Kv: np.ndarray, dKv: np.ndarray, gauss=None) -> None:
+        """Conductivity "loglinear": ``ln K`` interpolated linearly between the vertex values of each simplex and
+        integrated exactly, ``K_T = |T|^-1 int_T exp(sum_i N_i ln K_i) dx = d! exp[ln K_0, .., ln K_d]``
+        (Hermite-Genocchi; 1D: the logarithmic mean ``(K_1 - K_0) / ln(K_1 / K_0)``, the Kirchhoff mean
+        ``int K dh / dh`` of Gardner's exponential K, exact for its steady flow without gravity). K_T (constant in
+        the cell) goes to the Gauss points; the exact Newton term ``sum_j dK_T/dh_j w_j`` to the vertex rule:
+        ``dK_T/dh_j = d! exp[ln K_0, .., ln K_d, ln K_j] K'(h_j) / K(h_j)``, weighted ``n_vertices`` (the vertex
+        rule's weight is ``|T| / n_vertices``)."""
+        nv = self._nv
+        Kc = np.maximum(Kv[self.qk.expand].reshape(-1, nv), 1e-300)
+        dKc = dKv[self.qk.expand].reshape(-1, nv)
+        lK = np.log(Kc)
+        d_fact = math.factorial(nv - 1)
+        KT = d_fact * exp_divided_difference(lK)
+        # all (cell, j) rows in one call: nodes ln K_0..ln K_d, ln K_j
+        rows = np.concatenate([np.repeat(lK, nv, axis=0), lK.reshape(-1, 1)], axis=1)
+        dKT = (d_fact * exp_divided_difference(rows) * (dKc / Kc).ravel()).reshape(-1, nv)
+        nq = self.qs.nq
+        Kq = np.repeat(KT, nq).reshape(-1, nq)
+        dKq = np.zeros_like(Kq)
+        if gauss is not None:
+            # safeguard: the log-linear interpolant misses the saturated plateau (K = K_sat for h >= 0) in a cell
+            # across the water table; where the Gauss-rule mean of K(h_q) is larger, the cell takes K(h_q)
+            Kg = gauss.K.reshape(-1, nq)
+            use = Kg @ self._w_gauss > KT
+            Kq[use] = Kg[use]
+            dKq[use] = gauss.dK.reshape(-1, nq)[use]
+            dKT[use] = 0.0
+            self.n_gauss_cells = int(use.sum())
+        self.qs.set(self.K, Kq.ravel())
+        self.qs.set(self.dK, dKq.ravel())
+        self.dKv.x.array[self.qk.dofs] = (nv * dKT).ravel()
 
     def _evaluate(self):
+        """W, C at the storage points and K, dK for the Gauss points of the current head (nothing committed)."""
         hq = self.qs.head()
-        vals = self.qs.points.evaluate(hq)
-        self.qs.set(self.K, vals.K)
-        self.qs.set(self.dK, vals.dK)
+        vals = None
+        if self.qk is None or self.qm is self.qs or (self.conductivity == "loglinear" and self.loglinear_safeguard):
+            vals = self.qs.points.evaluate(hq)
+        if self.qk is None:   # "gauss": K(h_q), dK(h_q)
+            self.qs.set(self.K, vals.K)
+            self.qs.set(self.dK, vals.dK)
         if self.qm is self.qs:
-            hm, vm = hq, vals
+            vm = vals
         else:
-            hm = self.qm.head()
-            vm = self.qm.points.evaluate(hm)
+            vm = self.qm.points.evaluate(self.qm.head())
         self.qm.set(self.W, vm.W)
         self.qm.set(self.C, vm.C)
+        if self.qk is not None:
+            vk = vm if self.qk is self.qm else self.qk.points.evaluate(self.qk.head())
+            if self.conductivity == "loglinear":
+                self._loglinear(vk.K, vk.dK, vals)
+            else:   # "interpolated": K_q = sum_i N_i K(h_i), the residual exactly so
+                self.qs.set(self.K, self.to_gauss(vk.K))
+                self.qs.set(self.dK, self.to_gauss(vk.dK))
+                self.qk.set(self.dKv, vk.dK)
         self._Wm = vm.W
         return hq, vals
 
     def _restore_derived(self) -> None:
         """W, C, K, dK of the accepted head (after a failed trial; no hysteresis state is committed)."""
+        self._evaluate()
         self.W.x.array[:] = self.W_n.x.array
-        hq = self.qs.head()
-        vals = self.qs.points.evaluate(hq)
-        vm = vals if self.qm is self.qs else self.qm.points.evaluate(self.qm.head())
-        self.qm.set(self.C, vm.C)
-        self.qs.set(self.K, vals.K)
-        self.qs.set(self.dK, vals.dK)
 
     def _reset_linear_solver(self) -> None:
         if getattr(self, "ksp", None) is not None:

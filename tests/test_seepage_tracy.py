@@ -34,10 +34,12 @@ def test_solver_matches_tracy_and_conserves_mass(lumped):
     solver, p = tracy_column(50, dt_max=80.0, options=dict(mass_lumping=lumped))
     solver.run(2.0e4)
     err = tracy_errors(solver, p)
-    # N = 50: theta L2 error 4.2e-3 of (theta_s - theta_r) in both variants (docs/seepage.md)
+    # N = 50, default conductivity "loglinear": theta L2 error 2.5e-3 of (theta_s - theta_r) in both variants
+    # ("gauss": 4.0e-3); infiltrated volume -1.6 % lumped, -0.32 % consistent ("gauss": -1.2 %, +0.11 %), first
+    # order with dt ~ dz (docs/seepage.md, "Conductivity")
     assert err["theta_l2"] < 6e-3
     assert abs(solver.mass_balance_error()) < 1e-9
-    assert abs(err["dv_num"] / err["dv_exact"] - 1) < (2e-2 if lumped else 3e-3)
+    assert abs(err["dv_num"] / err["dv_exact"] - 1) < (2e-2 if lumped else 4e-3)
     # the boundary reaction at the top is the infiltration: it matches the change of storage
     assert solver.cumulative_inflow["fixed head"] == pytest.approx(err["dv_num"], rel=1e-8)
     # the time stepper grew dt from 1 s to its cap and did not stall

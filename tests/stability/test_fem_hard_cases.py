@@ -14,6 +14,7 @@ checked or stops with a clear :class:`InstabilityError` that names the step, the
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -76,28 +77,31 @@ def _finite_state(s):
 @pytest.mark.parametrize("h0", [-100.0, -1000.0], ids=["s=1MPa", "s=10MPa"])
 def test_strong_rain_on_very_dry_soil_converges_by_step_cutting(h0):
     # h0 = -1000 m: S_e = 1e-7.5 of this sand, K_r ~ 1e-20: the first step from dt = 60 s fails (Newton and Picard
-    # diverge at the rain surface) and is cut until the front can be resolved, then dt grows back to its cap
+    # diverge at the rain surface) and is cut until the front can be resolved, then dt grows back (to 18-33 s,
+    # limited by the sharp front moving into the dry sand; measured with the default conductivity "loglinear")
     s = _rain_solver(h0)
     s.run()
     assert len(s.failures) >= 4, "the dry start was expected to need step cuts"
     assert {f["linearization"] for f in s.failures} == {"newton", "picard"}
     assert all(f["where"] is not None and f["where"][2] == "rain surface" for f in s.failures[:2])
-    assert max(r.dt for r in s.history) == pytest.approx(120.0)   # recovered after the cuts
+    dts = [r.dt for r in s.history]
+    assert max(dts) >= 10.0 and max(dts) >= 1e3 * min(dts)       # recovered after the cuts
     assert s.t == pytest.approx(3600.0)
     f = _finite_state(s)
     # the water balance closes (mixed form) and the rain that did not infiltrate ran off (ponding at h = 0)
     assert abs(s.mass_balance_error()) < 1e-9
     fallen, infil = s.cumulative_inflow["rain fallen"], s.cumulative_inflow["rain surface"]
     assert fallen == pytest.approx(RAIN * 3600.0, rel=1e-9)
-    assert 0 < infil < 0.2 * fallen
+    assert K_SAT * 3600.0 <= infil < fallen                        # ponded: at least K_sat t (Philip), some runoff
     top = np.isclose(s.zdof, L)
     assert np.all(np.abs(s.h.x.array[top]) <= 1e-9)               # ponded surface held at h_pond = 0
     # a wetting front: wet at the top, still at the initial head at the bottom, head monotone in between
     order = np.argsort(s.zdof)
-    h = s.h.x.array[order]
+    z, h = s.zdof[order], s.h.x.array[order]
     assert h[0] == pytest.approx(h0, rel=1e-6)
     assert np.all(np.diff(h) >= -1e-6 * abs(h0))
-    assert f["Sr"].x.array.max() > 0.05   # wetter than the initial S_r (0.0500006) near the top
+    assert np.all(h[z >= 0.9 * L] > -1.0)                           # the front left the surface (measured ~0.27 m)
+    assert f["Sr"].x.array.max() > 0.9                             # saturated near the top (initial S_r 0.05)
 
 
 def test_strong_rain_on_a_surrogate_soil_at_the_dry_end_of_its_envelope():
@@ -129,32 +133,48 @@ def test_strong_rain_on_a_surrogate_soil_at_the_dry_end_of_its_envelope():
     assert s.cumulative_inflow["rain surface"] > 0
 
 
-def _infiltrated(h0, n):
+@functools.lru_cache(maxsize=None)    # shared by the two tests below
+def _infiltrated(h0, n, conductivity="loglinear"):
     mesh, ft = _column(n)
     sc = HydraulicScenario(t_end=3600.0, rain=RainEvent(RAIN, 3600.0, start=0.0))
     s = RichardsSolver(mesh, {None: _dry_sand()}, facet_tags=ft, boundaries=SeepageBoundaries(rain=(2,)),
-                       scenario=sc, initial=h0, options=SeepageOptions(dt_initial=60.0, dt_max=120.0, h_pond=0.0))
+                       scenario=sc, initial=h0, options=SeepageOptions(dt_initial=60.0, dt_max=120.0, h_pond=0.0,
+                                                                       conductivity=conductivity))
     s.run()
     assert abs(s.mass_balance_error()) < 1e-7
     return s.cumulative_inflow["rain surface"]
 
 
-_BLOCKED = pytest.mark.xfail(strict=True, raises=AssertionError,
-                             reason="dike_fem.seepage bug (issue #10 report): K evaluated from the head interpolated "
-                                    "at the quadrature points is ~0 in a cell between a ponded node and a dry one; "
-                                    "the front never leaves the surface node (infiltration = its lumped storage)")
+# conductivity = "gauss" (the default before issue #8, kept as an option): K of the head interpolated at the Gauss
+# points is ~0 in a cell between a ponded node and a dry one; the front never leaves the surface node
+_GAUSS_BLOCKED = pytest.mark.xfail(strict=True, raises=AssertionError,
+                                   reason="known limitation of conductivity='gauss' (issue #8): K(h_q) ~ 0 in a cell "
+                                          "between a ponded node and a dry one; the infiltration is the lumped storage "
+                                          "of the surface node. Fixed by the default 'loglinear' (and 'interpolated')")
 
 
-@pytest.mark.parametrize("h0,n", [(-1.0, 40), pytest.param(-10.0, 40, marks=_BLOCKED),
-                                  pytest.param(-100.0, 40, marks=_BLOCKED), pytest.param(-100.0, 160, marks=_BLOCKED)],
-                         ids=["s=10kPa-40cells", "s=98kPa-40cells", "s=1MPa-40cells", "s=1MPa-160cells"])
-def test_ponded_infiltration_is_at_least_K_sat_t(h0, n):
+@pytest.mark.parametrize("h0,n,conductivity", [
+    (-1.0, 40, "loglinear"), (-10.0, 40, "loglinear"), (-100.0, 40, "loglinear"), (-100.0, 160, "loglinear"),
+    (-100.0, 40, "interpolated"),
+    (-1.0, 40, "gauss"), pytest.param(-10.0, 40, "gauss", marks=_GAUSS_BLOCKED),
+    pytest.param(-100.0, 40, "gauss", marks=_GAUSS_BLOCKED), pytest.param(-100.0, 160, "gauss", marks=_GAUSS_BLOCKED)],
+    ids=lambda v: str(v))
+def test_ponded_infiltration_is_at_least_K_sat_t(h0, n, conductivity):
     # under ponding the infiltration rate of a homogeneous column decreases towards K_sat and never below it
     # (Philip 1957; Green-Ampt: i = K_sat (1 + psi_f dtheta / F)): I(1 h) >= K_sat * 3600 s = 36 mm; the rain
-    # (180 mm) bounds it above. Measured (2-core CPU): s0 = 10 kPa: 78 mm (40 cells); s0 = 98 kPa: 24 mm (40 cells),
-    # 78 mm (160 cells); s0 = 1 MPa: 4.7 mm (40 cells), 1.2 mm (160), 0.30 mm (640) -- blocked at every mesh.
-    infil = _infiltrated(h0, n)
+    # (180 mm) bounds it above. Measured (2-core CPU, docs/seepage.md "Conductivity"): loglinear 78.3 / 84.2 /
+    # 84.4 mm from s0 = 10 kPa / 98 kPa / 1 MPa on 40 cells, 84.4 mm from 1 MPa on 160; interpolated 86.9 mm
+    # (1 MPa, 40 cells); gauss 78 mm from 10 kPa but 24 mm (98 kPa) and 4.7 / 1.2 / 0.30 mm (1 MPa, 40 / 160 / 640
+    # cells) -- blocked at every mesh.
+    infil = _infiltrated(h0, n, conductivity)
     assert K_SAT * 3600.0 <= infil <= RAIN * 3600.0, f"infiltrated {infil * 1e3:.3g} mm in 1 h"
+
+
+def test_ponded_infiltration_converges_with_the_mesh():
+    # the default conductivity: from s0 = 1 MPa the infiltrated depth changes by < 1 % from 40 to 160 cells
+    # (measured 84.4 and 84.4 mm, 84.3 on 640; gauss: 4.7 and 1.2 mm)
+    i40, i160 = _infiltrated(-100.0, 40, "loglinear"), _infiltrated(-100.0, 160, "loglinear")
+    assert i160 == pytest.approx(i40, rel=1e-2)
 
 
 def test_drier_than_the_stepper_can_take_stops_at_step_1_with_the_diagnosis():
