@@ -18,6 +18,11 @@
 #   triax-wet, triax-dry  paper-size triaxial validations (3,750 grains)
 #   rev-step, sandcastle  coupled REV step speed and the sandcastle at paper size
 #   sphere   paper-size contact angles on a sphere
+#   coupling speed against error of the DEM-LBM coupling (bench/coupling_speed_vs_error.py --gpu: 125 grains,
+#            100^3 lattice, n_ratio 1..100 + the reference repeated and nudged; run it alone with STEP_TIMEOUT=580: not timed
+#            on a card yet, the n_ratio = 1 run is the long one; the JSON is rewritten after every n_ratio)
+#   stability  the LBM hard cases of tests/stability/ at paper size (bench/stability_paper.py --size paper), one
+#            run per case (each under STEP_TIMEOUT), JSON stab_<case>.json: pass / stopped with diagnosis / FAIL
 #   campaign the GPU campaign (CAMPAIGN=examples/campaign-gpu.toml) into /tmp/rev-gpu.h5, resumed by a later call,
 #            copied to $OUT/rev-gpu.h5
 set -uo pipefail
@@ -67,6 +72,12 @@ for step in "$@"; do
            --out "$OUT/fig_sandcastle";;
     sphere) run val_contact_angle_sphere $R2D validate contact-angle-sphere --size paper \
            --json "$OUT/val_contact_angle_sphere.json" --out "$OUT/fig_contact_angle_sphere";;
+    coupling) run coupling_error python3 bench/coupling_speed_vs_error.py --device cuda --gpu \
+           --json "$OUT/coupling_error.json" --out "$OUT/fig_coupling";;
+    stability) for c in density_ratio_1000 contact_angle_10 contact_angle_150 one_voxel_gap bridge_rupture \
+           coalescence fast_evaporation full_voxel_moves; do
+           run stab_$c python3 bench/stability_paper.py --size paper --device cuda --case $c \
+             --json "$OUT/stab_$c.json"; done;;
     campaign) # the GPU campaign into /tmp/rev-gpu.h5 (kept on the machine: a later call resumes it), copied out
          res=""; [ -f /tmp/rev-gpu.h5 ] && res=--resume
          run campaign_gpu python3 -m rev2dike.cli dataset generate ${CAMPAIGN:-examples/campaign-gpu.toml} \

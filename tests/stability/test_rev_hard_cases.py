@@ -1,0 +1,56 @@
+"""Hard cases of the REV processes on the LBM (issue #10) at CI size: fast evaporation increments and a grain moved a
+full voxel per coupling cycle. Set-ups in :mod:`rev_sim.stability_cases` (``bench/stability_paper.py --size paper``
+runs them at paper size on the GPU machine); each passes with its checks, or stops with a diagnosis, never NaN.
+"""
+
+from __future__ import annotations
+
+from rev_sim import stability_cases as SC
+
+
+def test_fast_evaporation_increments_reach_their_targets():
+    """80 % of a pendular bridge's water removed in 2 increments (Eq. 6.3 phase shift) with only 20 LBM steps of
+    relaxation after each: every target volume reached to 1e-3 of the start, phi bounded, finite, water resolved."""
+    out = SC.fast_evaporation("ci")
+    assert out.status != "FAIL", out.summary()          # a diagnosed stop would be allowed; NaN or a wrong volume not
+    assert out.passed, out.summary()
+    assert abs(out.metrics["final_volume_fraction"] - 0.2) < 2e-3
+
+
+def test_grain_moved_a_full_voxel_per_cycle_keeps_the_water():
+    """One grain of a bridged pair moved 1 voxel per cycle (twice coupling.max_shift) for 8 cycles, 2 LBM steps
+    between moves, with the coupling's water accounting: volume within 0.5 %, phi in [0, 1] to 1e-3, stable."""
+    out = SC.full_voxel_moves("ci")
+    assert out.passed, out.summary()
+    assert out.metrics["swept_max"] > 0.5 and out.metrics["volume_drift"] < 5e-3
+
+
+def test_outcome_classification():
+    """pass / stopped with diagnosis / FAIL, as bench/stability_paper.py writes them."""
+    o = SC.Outcome("x", "ci")
+    o.check("a", True)
+    assert o.finish().result == "pass"
+    o = SC.Outcome("x", "ci")
+    o.check("a", True)
+    o.check("volume_kept", False)
+    o.finish()
+    assert o.status == "FAIL" and "volume_kept" in o.result and not o.passed
+    o = SC.Outcome("x", "ci", status="stopped", diagnosis="umax = 1.2 at step 40")
+    o.check("volume_kept", False)      # a diagnosed stop keeps its status and message
+    assert o.finish().result == "stopped with diagnosis: umax = 1.2 at step 40"
+    assert SC.Outcome("x", "ci", metrics={"d": float("nan")}).to_dict()["metrics"]["d"] is None   # NaN is not JSON
+
+
+def test_stability_runner_writes_one_row_per_case(tmp_path):
+    import json
+    import runpy
+    from pathlib import Path
+
+    main = runpy.run_path(str(Path(__file__).resolve().parents[2] / "bench" / "stability_paper.py"))["main"]
+    out = tmp_path / "stab.json"
+    assert main(["--size", "ci", "--device", "cpu", "--case", "full_voxel_moves", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["size"] == "ci" and [r["case"] for r in doc["cases"]] == ["full_voxel_moves"]
+    r = doc["cases"][0]
+    assert r["status"] == "pass" and r["result"] == "pass" and r["checks"]["volume_within_0.5pc"]
+    assert r["shape"] == [40, 24, 24] and r["steps"] > 0
