@@ -20,22 +20,26 @@ _QUAD_REF = {"merge": 58.0, "split": -52.0}
 def _cluster_scene(kind: str, size: str, gap: float = 1e-4) -> str:
     """Scene of the triplet / quadruplet cycle; ``gap`` (m) between the grain surfaces (thesis 0.1, 0.2, 0.3 mm).
 
-    ``ci``: triplet R = 8 nodes, 10 condensation increments, 200 relaxation steps; quadruplet R = 6 nodes,
-    6 increments, 150 steps (its lattice is 3-D: the same choice would take ~4x longer)."""
+    ``ci``: triplet R = 8 nodes, 10 condensation increments, 200 relaxation steps (600 while drying); quadruplet
+    R = 8 nodes, 6 condensation and 12 evaporation increments, at most 600 relaxation steps each (the states converge
+    to ``tol`` in 250-450; with 150 they were not at rest and the merged cluster thinned without splitting)."""
     import numpy as np
 
     if size == "paper":
         R, dx, W, relax, inc, seed_r = 4e-3, 7.5e-5, 5.0, 3000, 30, 5.0
     elif kind == "quadruplet":
-        R, dx, W, relax, inc, seed_r = 8e-4, 1e-4, 4.0, 150, 6, 2.0
+        R, dx, W, relax, inc, seed_r = 8e-4, 1e-4, 4.0, 600, 6, 2.0
     else:
         R, dx, W, relax, inc, seed_r = 8e-4, 1e-4, 4.0, 200, 10, 2.0
     v_lo, v_hi, v_end = (0.03, 0.5, 0.03) if size == "paper" else (0.15, 1.5, 0.05)
     if kind == "quadruplet" and size != "paper":
-        # R = 8 nodes, gap 1 node: the six bridges merge at ~0.8 R^3; evaporating the merged cluster below
-        # ~0.3 R^3 went unstable (non-finite fields, also with the committed LBM of HEAD ff179e3) before it split,
-        # so the evaporation stops at 0.3 R^3 and the split is not reached at this size (docs/rev.md)
-        v_lo, v_hi, v_end = 0.25, 1.5, 0.3
+        # R = 8 nodes, gap 1 node: the six bridges merge at ~0.56 R^3 and the merged cluster splits at ~0.21 R^3
+        # (docs/rev.md); the evaporation stops just below that
+        v_lo, v_hi, v_end = 0.25, 1.5, 0.15
+    # drying branch: the triplet's states at ci size need up to ~600 steps to come to rest at low volume (with 200 the
+    # merged bridge thinned to fragments without splitting once the contact-pole ghost of issue #5 was fixed);
+    # the runs stop earlier where they converge (tol)
+    relax_dry = 3 * relax if kind == "triplet" and size != "paper" else relax
     L = 2 * R + gap
     if kind == "triplet":
         pts = np.array([[0, 0, 0], [L, 0, 0], [L / 2, L * np.sqrt(3) / 2, 0]])
@@ -97,6 +101,7 @@ increments = {inc}
 kind = "evaporate"
 target_volume = {v_end * R ** 3:.6e}
 increments = {inc + 4 if kind == "triplet" or size == "paper" else 2 * inc}
+relax_steps = {relax_dry}
 """
 
 
@@ -276,7 +281,7 @@ CASES: list[Case] = [
          options=(Option("gaps", str, "0.1", "comma-separated gaps between the grains in mm (thesis: 0.1,0.2,0.3)"),)),
     Case("quadruplet-cycle", "validate", "rev_sim.rev_cases:quadruplet_cycle",
          "regular tetrahedron, condensation then evaporation: force jumps +58% (merge), -52% (split)",
-         sizes=("ci", "paper"), in_ci=False,   # ci: ~150 s and the split is not reached (docs/rev.md)
+         sizes=("ci", "paper"),   # ci: ~100 s of CPU on 2 cores (docs/rev.md)
          options=(Option("gaps", str, "0.1", "comma-separated gaps between the grains in mm"),)),
     Case("sandcastle", "validate", "rev_sim.rev_cases:sandcastle",
          "the same packing collapses when dry and stands when wet after the mould's walls are removed (sec. 5.4)",

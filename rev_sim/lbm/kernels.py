@@ -217,7 +217,9 @@ def wetting_normal(nodes: wp.array(dtype=wp.vec3i), normals: wp.array(dtype=wp.v
     solid corners moves the sample to the weighted centroid x_c of the fluid corners, so the distance used is
     s = n . (x_c - x_s) (the former kernel kept the nominal 2 h: on a staircase sphere that was the +3.5 deg bias
     at 90 deg). If the fluid weight at x_w is below ``w_min`` (a node in a narrow gap or a concave corner) the
-    sample moves 1/2 lu further along n, at most twice; with no fluid corner at all the node is left as is.
+    sample moves 1/2 lu further along n, at most twice; with no fluid corner along n at all (the wall point
+    inside another solid: touching pole nodes) phi_p is the weighted mean of the node's fluid D3Q19 neighbours and s
+    the distance of their centroid along n.
 
     scheme 1 (default): logit(phi_s) = logit(phi_p) + (4/W) cos(theta) s, the exact integral along the normal of
     the cubic wetting condition n.grad phi = -(4/W) cos(theta) phi (1 - phi) (Eq. 3.119, the equilibrium profile
@@ -271,7 +273,29 @@ def wetting_normal(nodes: wp.array(dtype=wp.vec3i), normals: wp.array(dtype=wp.v
         if best_w >= w_min:
             break
     if best_w < 1.0e-6:
-        return
+        # no fluid corner along the normal: the wall point lies in another solid (the contact poles of two grains
+        # whose surfaces are within one node, e.g. the gap-1-node triplet/quadruplet). Sample the node's own fluid
+        # D3Q19 neighbours instead (lattice weights; it is a boundary node, so it has one), over the distance of
+        # their centroid along n. Leaving the node as is kept a stale ghost phi (the seed's) in the gradient and
+        # Laplacian of the fluid next to the contact: a phantom liquid point that, once the film around it dried,
+        # drove the gas there (rho ~ 0.02) to |u| = 0.84 lu in one step (issue #5, docs/rev.md).
+        acc = float(0.0)
+        wsum = float(0.0)
+        cen = wp.vec3(0.0)
+        for q in range(18):
+            a = wrap(node[0] + _NB[q, 0], nx)
+            b = wrap(node[1] + _NB[q, 1], ny)
+            d = wrap(node[2] + _NB[q, 2], nz)
+            if solid[a, b, d] < 0:
+                ww = _NBW[q]
+                acc += ww * phi[a, b, d]
+                wsum += ww
+                cen += ww * wp.vec3(float(_NB[q, 0]), float(_NB[q, 1]), float(_NB[q, 2]))
+        if wsum < 1.0e-6:
+            return
+        best_w = wsum
+        best_p = acc / wsum
+        best_s = wp.dot(cen / wsum, n)
     php = best_p
     se = wp.max(best_s, 0.1)
     ct = cos_theta[sid]

@@ -435,23 +435,53 @@ class PhaseFieldLBM:
             bad &= self.solid.numpy() < 0
             where = tuple(int(x) for x in np.argwhere(bad)[0])
             phi_there = float(self.phi.numpy()[where]) if np.isfinite(self.phi.numpy()[where]) else float("nan")
-            raise InstabilityError("non-finite phi/p/u", f"node {where} (phi = {phi_there:.3g})", self.time,
-                                   f"{d['n_nonfinite']} nodes; usual causes: tau too close to 1/2, gamma_lu or "
-                                   f"gravity too large (see rev_sim.units)")
+            n_fl = int(np.count_nonzero(self.solid.numpy() < 0))
+            if d["n_nonfinite"] > n_fl // 2:
+                at = (f"node {where} (phi = {phi_there:.3g}; the whole lattice: the first node says nothing about "
+                      f"the origin; check more often, e.g. check_every, to catch the velocity or density stage)")
+            else:
+                at = f"node {where} ({self._near(where)})"
+            raise InstabilityError("non-finite phi/p/u", at, self.time,
+                                   f"{d['n_nonfinite']} of {n_fl} fluid nodes; usual causes: tau too close to 1/2, "
+                                   f"gamma_lu or gravity too large (see rev_sim.units), a large phase shift on a "
+                                   f"cluster thinner than W (rev_sim.processes.apply_to_solver)")
         if d["umax"] > UMAX_LIMIT:
             un = np.linalg.norm(self.u.numpy(), axis=-1)
             where = tuple(int(x) for x in np.unravel_index(np.argmax(un), un.shape))
-            raise InstabilityError("velocity", f"node {where}", self.time,
-                                   f"|u| = {d['umax']:.3g} lu > {UMAX_LIMIT} (Mach > 0.5): reduce gamma_lu or gravity")
+            raise InstabilityError("velocity", f"node {where} ({self._near(where)})", self.time,
+                                   f"|u| = {d['umax']:.3g} lu > {UMAX_LIMIT} (Mach > 0.5): reduce gamma_lu or "
+                                   f"gravity; in the gas (rho ~ rho_g) next to a film: a field far from equilibrium "
+                                   f"(e.g. a large phase shift)")
         if d["phi_min"] < PHI_RANGE[0] or d["phi_max"] > PHI_RANGE[1]:
             raise InstabilityError("phi range", "domain", self.time,
                                    f"phi in [{d['phi_min']:.3g}, {d['phi_max']:.3g}], outside {PHI_RANGE}")
+        prm = self.params
+        phi_rho0 = -prm.rho_g / (prm.rho_l - prm.rho_g)   # rho = rho_g + phi (rho_l - rho_g) = 0 here
+        if d["phi_min"] <= phi_rho0:
+            ph = np.where(self.solid.numpy() < 0, self.phi.numpy(), np.inf)
+            where = tuple(int(x) for x in np.unravel_index(np.argmin(ph), ph.shape))
+            raise InstabilityError("density", f"node {where} ({self._near(where)})", self.time,
+                                   f"phi = {d['phi_min']:.3g} <= -rho_g / (rho_l - rho_g) = {phi_rho0:.3g}: "
+                                   f"rho = rho_g + phi (rho_l - rho_g) <= 0 there (the hydrodynamics divide by rho)")
         if self._mass0 is not None and abs(self._mass0) > 1e-9:
             drift = abs(d["water_volume"] - self._mass0) / abs(self._mass0)
             if drift > MASS_DRIFT:
                 raise InstabilityError("water volume", "domain", self.time,
                                        f"sum phi drifted by {drift:.2e} (> {MASS_DRIFT:g}) from {self._mass0:.6g}")
         return d
+
+    def _near(self, where) -> str:
+        """Context of a node for a diagnosis: phi, rho, |u| there and the solids among its D3Q19 neighbours."""
+        a = self.numpy()
+        nx, ny, nz = self.shape
+        ids = sorted({int(a["solid"][(where[0] + i) % nx, (where[1] + j) % ny, (where[2] + k) % nz])
+                      for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                      if abs(i) + abs(j) + abs(k) <= 2} - {-1})
+        prm = self.params
+        ph = float(a["phi"][where])
+        return (f"phi = {ph:.3g}, rho = {prm.rho_g + ph * (prm.rho_l - prm.rho_g):.3g}, "
+                f"|u| = {float(np.linalg.norm(a['u'][where])):.3g}, "
+                + (f"next to solid(s) {ids}" if ids else "no solid neighbour"))
 
     def run_until_converged(self, max_steps: int, check_every: int = 100, window: int = 5, tol: float = 1e-4,
                             monitors: Mapping[str, Callable[["PhaseFieldLBM"], float]] | None = None,

@@ -1,53 +1,44 @@
 """Hard cases of the phase-field LBM at CI size (issue #10): each passes with its physics checked, or stops with a
 clear :class:`InstabilityError` diagnosis; no output ever holds NaN.
 
-Sizes are 24^3-40^3 and a few hundred steps (2-core CPU); the paper sizes are the same set-ups on the GPU
-machine (see docs/lbm.md, "Kernels and speed").
+The set-ups live in :mod:`rev_sim.stability_cases` (``size="ci"`` here: 24^3-40^3 and a few hundred steps on a
+2-core CPU); ``bench/stability_paper.py --size paper`` runs the same set-ups at paper size on the GPU machine.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import numpy as np  # noqa: F401  (np, init, InstabilityError: for set-ups written here rather than in SC)
 import pytest
 
-from rev2dike.errors import InputError, InstabilityError
-from rev_sim.lbm import init
+from rev2dike.errors import InputError, InstabilityError  # noqa: F401
+from rev_sim import stability_cases as SC
+from rev_sim.lbm import init  # noqa: F401
 from rev_sim.units import TAU_MIN, LatticeParams
 
 
 def _sim(shape, prm, **kw):
-    from rev_sim.lbm.solver import PhaseFieldLBM
-
-    return PhaseFieldLBM(shape, prm, device="cpu", **kw)
+    return SC.make_sim(shape, prm, "cpu", **kw)
 
 
 def _finite(sim):
-    a = sim.numpy()
-    fl = a["solid"] < 0
-    for k in ("phi", "p", "rho", "u"):
-        assert np.all(np.isfinite(a[k][fl])), f"non-finite {k}"
-    assert np.all(np.isfinite(sim.f.numpy()[:, fl])) and np.all(np.isfinite(sim.g.numpy()[:, fl]))
-    return a
+    bad = SC.nonfinite(sim)
+    assert not bad, f"non-finite {', '.join(bad)}"
+    return sim.numpy()
 
 
 def _run(sim, steps, every=50):
     """Step with the stability check every ``every`` steps; return None, or the InstabilityError raised."""
-    done = 0
-    while done < steps:
-        sim.step(min(every, steps - done))
-        done += min(every, steps - done)
-        try:
-            sim.check_stability()
-        except InstabilityError as e:
-            return e
-    return None
+    return SC.run_checked(sim, steps, every)
 
 
 def _labels(mask):
-    from scipy import ndimage
+    return SC.labels(mask)
 
-    lab, n = ndimage.label(mask)
-    return lab, n
+
+def _passes(out):
+    """A CI hard case must pass: ran to the end, finite, every physics check true (the message says which not)."""
+    assert out.passed, out.summary()
+    return out
 
 
 # ----------------------------------------------------------------------------------------------- density ratio 1000
@@ -57,80 +48,25 @@ def test_density_ratio_1000_tau_close_to_half():
     with pytest.raises(InputError, match="tau_l"):
         _sim((16, 16, 16), LatticeParams(gamma=0.01, W=4.0, rho_l=1.0, rho_g=0.001, nu_l=nu_bad, nu_g=0.1))
     # just above the limit: a static drop at rho_l / rho_g = 1000 stays finite, keeps its volume and Laplace sign
-    nu_w = (TAU_MIN + 0.002 - 0.5) / 3.0
-    prm = LatticeParams(gamma=0.005, W=4.0, rho_l=1.0, rho_g=0.001, nu_l=nu_w, nu_g=0.1)
-    assert prm.tau_l == pytest.approx(TAU_MIN + 0.002)
-    n = 28
-    sim = _sim((n, n, n), prm)
-    sim.set_phi(init.droplet((n, n, n), (n / 2, n / 2, n / 2), 7.0, prm.W))
-    dps = []
-    for _ in range(16):  # the pressure rings (acoustic waves, nu_w = 0.004): average it over 100..800 steps
-        err = _run(sim, 50)
-        if err is not None:  # the allowed other outcome: a diagnosis naming the quantity and the step
-            assert err.step is not None and err.quantity
-            pytest.fail(f"instability at tau_w = {prm.tau_l}: {err}")
-        a = _finite(sim)
-        if sim.time >= 100:
-            dps.append(a["p"][a["phi"] > 0.99].mean() - a["p"][a["phi"] < 0.01].mean())
-    d = sim.diagnostics()
-    assert d["umax"] < 0.01 and d["phi_min"] > -0.05 and d["phi_max"] < 1.05
-    assert np.mean(dps) == pytest.approx(2 * prm.gamma / 7.0, rel=0.3)  # Laplace (W/R = 0.57: coarse)
+    out = _passes(SC.density_ratio_1000("ci"))
+    assert out.metrics["tau_w"] == pytest.approx(TAU_MIN + 0.002)
+    assert out.checks["tau_0505_refused"] and out.checks["laplace"]
 
 
 # ---------------------------------------------------------------------------------- extreme contact angles on a sphere
 @pytest.mark.parametrize("theta", [10.0, 150.0])
 def test_extreme_contact_angles_on_a_sphere(theta):
-    n = 32
-    prm = LatticeParams(gamma=0.01, W=3.0, rho_l=1.0, rho_g=0.01, nu_l=0.1, nu_g=0.1, M=0.1)
-    c, R = np.array([16.0, 16.0, 12.0]), 6.0
-    sim = _sim((n, n, n), prm, centres=[c], radii=[R], theta_deg=theta)
-    # a drop touching the top of the grain
-    sim.set_phi(init.droplet((n, n, n), (16.0, 16.0, 12.0 + R + 3.0), 5.0, prm.W))
-    v0 = sim.water_volume()
-    err = _run(sim, 500)
-    assert err is None, str(err)
-    a = _finite(sim)
-    assert abs(sim.water_volume() - v0) / v0 < 1e-3
-    # wetted fraction of the grain's boundary nodes: large for 10 deg (the drop spreads over the grain), small
-    # for 150 deg (it beads up)
-    nodes = sim._bnodes.numpy()[: sim.n_boundary]
-    fl = a["solid"] < 0
-    wet = []
-    for x in nodes:
-        nb = [((x[0] + dx) % n, (x[1] + dy) % n, (x[2] + dz) % n)
-              for dx, dy, dz in ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))]
-        vals = [a["phi"][t] for t in nb if fl[t]]
-        if vals:
-            wet.append(max(vals) > 0.5)
-    frac = float(np.mean(wet))
-    if theta < 90:
-        assert frac > 0.25, frac
-    else:
-        assert frac < 0.1, frac
+    # a drop touching the top of the grain: spreads over it at 10 deg, beads up at 150 deg (wetted fraction of the
+    # grain's boundary nodes > 0.25 / < 0.1), volume kept to 1e-3
+    out = _passes(SC.contact_angle_sphere(theta, "ci"))
+    assert ("spreads" if theta < 90 else "beads_up") in out.checks
 
 
 # ------------------------------------------------------------------------------------ grains one voxel apart, bridge
 def test_two_grains_one_voxel_apart_with_a_bridge():
-    n = 32
-    prm = LatticeParams(gamma=0.01, W=3.0, rho_l=1.0, rho_g=0.01, nu_l=0.1, nu_g=0.1, M=0.1)
-    R = 7.0
-    cen = [[16.0 - R - 1.0, 16.0, 16.0], [16.0 + R + 1.0, 16.0, 16.0]]  # surfaces at x = 8 +/- ..: one fluid layer
-    sim = _sim((n, n, n), prm, centres=cen, radii=[R, R], theta_deg=30.0)
-    sol = sim.solid.numpy()
-    gap = np.flatnonzero(sol[:, 16, 16] < 0)
-    assert 16 in gap and sol[15, 16, 16] >= 0 and sol[17, 16, 16] >= 0  # exactly one fluid node between them
-    phi, pairs = init.bridges((n, n, n), cen, [R, R], gap_max=3, droplet_radius=4.5, W=prm.W)
-    assert len(pairs) == 1
-    sim.set_phi(phi)
-    v0 = sim.water_volume()
-    err = _run(sim, 400)
-    assert err is None, str(err)
-    a = _finite(sim)
-    assert a["phi"][16, 16, 16] > 0.9  # the bridge holds in the one-voxel gap
-    assert abs(sim.water_volume() - v0) / v0 < 1e-3
-    lab, _ = _labels((a["phi"] > 0.5) & (a["solid"] < 0))
-    sizes = np.bincount(lab.ravel())[1:]
-    assert sizes.max() > 100 and np.count_nonzero(sizes > 3) == 1  # one bridge (single wet corner nodes aside)
+    # exactly one fluid node between the grains; the bridge holds there (phi > 0.9), one bridge, volume to 1e-3
+    out = _passes(SC.one_voxel_gap("ci"))
+    assert out.checks["one_fluid_node_in_gap"] and out.checks["bridge_holds_in_gap"]
 
 
 # --------------------------------------------------------------------------------------------- bridge to rupture
@@ -138,65 +74,85 @@ def test_bridge_stretched_to_rupture():
     """Two grains pulled apart 1 lu per increment (set_solids, then processes.restore_volume puts back the water the
     refill of uncovered nodes adds, as the coupling does) until the bridge breaks; rupture gap vs
     rev_sim.theory.rupture_distance (constant-volume toroidal family)."""
-    import math
-
-    from rev_sim import processes, theory
-
-    n = 40
-    prm = LatticeParams(gamma=0.01, W=3.0, rho_l=1.0, rho_g=0.01, nu_l=0.1, nu_g=0.1, M=0.1)
-    R, theta = 6.0, 40.0
-    cen = np.array([[20.0 - R - 1.5, 20.0, 20.0], [20.0 + R + 1.5, 20.0, 20.0]])
-    sim = _sim((n, n, n), prm, centres=cen, radii=[R, R], theta_deg=theta)
-    phi, _ = init.bridges((n, n, n), cen, [R, R], gap_max=4, droplet_radius=3.5, W=prm.W)
-    sim.set_phi(phi)
-    assert _run(sim, 200) is None
-    v0 = sim.water_volume()
-    ruptured_at = None
-    for it in range(14):
-        cen[0, 0] -= 0.5
-        cen[1, 0] += 0.5
-        sim.set_solids(centres=cen)
-        processes.restore_volume(sim, v0)
-        sim._mass0 = sim.water_volume()  # set_solids set the reference before the volume was restored
-        err = _run(sim, 60, every=60)
-        assert err is None, f"increment {it}: {err}"
-        a = _finite(sim)
-        axis = a["phi"][:, 20, 20][int(cen[0, 0] + R) + 1: int(cen[1, 0] - R)]
-        if axis.min() < 0.5:
-            ruptured_at = float(cen[1, 0] - cen[0, 0] - 2 * R)
-            break
-    assert ruptured_at is not None, "the bridge did not rupture within a 17 lu gap"
-    d_th = theory.rupture_distance(R, v0, math.radians(theta))
-    # pulled at 1 lu per 60 steps, W/R = 0.5: the bridge breaks later than the quasi-static theory
-    assert 0.8 * d_th < ruptured_at < 2.0 * d_th, (ruptured_at, d_th)
-    # after the rupture: stable, finite, each grain keeps a cap of water
-    assert _run(sim, 100) is None
-    a = _finite(sim)
-    lab, _ = _labels((a["phi"] > 0.5) & (a["solid"] < 0))
-    sizes = np.bincount(lab.ravel())[1:]
-    assert np.count_nonzero(sizes > 10) == 2, sizes
-    assert abs(sim.water_volume() - v0) / v0 < 0.02
+    out = _passes(SC.bridge_rupture("ci"))
+    # pulled at 1 lu per 60 steps, W/R = 0.5: the bridge breaks later than the quasi-static theory, within 2x
+    assert 0.8 * out.metrics["d_theory"] < out.metrics["rupture_gap"] < 2.0 * out.metrics["d_theory"]
+    assert out.metrics["caps"] == 2   # after the rupture each grain keeps a cap of water
 
 
 # ------------------------------------------------------------------------------ coalescence of several droplets
 def test_coalescence_of_several_droplets_in_one_step():
-    n = 32
-    prm = LatticeParams(gamma=0.01, W=3.0, rho_l=1.0, rho_g=0.01, nu_l=0.1, nu_g=0.1, M=0.1)
-    phi = np.zeros((n, n, n), np.float32)
-    centres = [(8.0, 16.0, 16.0), (16.0, 16.0, 16.0), (24.0, 16.0, 16.0), (16.0, 24.0, 16.0), (16.0, 16.0, 24.0)]
-    for c in centres:  # five drops of radius 3.5, 1 lu apart: their diffuse interfaces (W = 3) overlap
-        phi = init.droplet((n, n, n), c, 3.5, prm.W, phi=phi)
-    sim = _sim((n, n, n), prm)
+    # five drops 1 lu apart (diffuse interfaces overlap) merge into one; volume to 1e-3, umax < 0.1
+    out = _passes(SC.coalescence("ci"))
+    assert out.metrics["drops_start"] == 5 and out.metrics["drops_end"] == 1
+
+
+# ------------------------------------------------- deep evaporation between near-touching grains (issue #5, quadruplet)
+def _touching_poles_params():
+    # the quadruplet-cycle case's lattice parameters (gamma_lu 0.05, W 4, rho ratio 1000, tau_l 0.579, tau_g 1.29)
+    return LatticeParams(gamma=0.05, W=4.0, rho_l=1.0, rho_g=0.001, nu_l=0.079 / 3, nu_g=0.79 / 3, M=0.1)
+
+
+def _tetrahedron(R: int):
+    """Four grains of radius R (lu) on a regular tetrahedron, surfaces 1 lu apart (the quadruplet-cycle geometry);
+    grains 0 and 1 on one lattice line, so their pole nodes (|x - c| = R exactly) are face neighbours."""
+    L = 2 * R + 1
+    pts = np.array([[0, 0, 0], [L, 0, 0], [L / 2, L * np.sqrt(3) / 2, 0],
+                    [L / 2, L * np.sqrt(3) / 6, L * np.sqrt(2 / 3)]])
+    m = R + 6
+    n = np.ceil(pts.max(0) + 2 * m).astype(int)
+    n += n % 2
+    c = pts + m
+    c[0:2, 1:] = np.round(c[0:2, 1:])
+    c[0, 0] = np.round(c[0, 0])
+    c[1, 0] = c[0, 0] + L
+    return tuple(int(x) for x in n), c
+
+
+def test_wetting_sets_the_ghost_of_touching_pole_nodes():
+    """The pole nodes of two grains whose surfaces are 1 lu apart have their wall point inside the other grain: no
+    fluid corner along the normal. The wetting kernel used to leave them as they were (the seed's phi, 0.82 in the
+    quadruplet case, for ever, next to air); it now samples their own fluid neighbours."""
+    R = 6
+    shape, c = _tetrahedron(R)
+    sim = _sim(shape, _touching_poles_params(), centres=c[:2], radii=[R, R], theta_deg=50.0)
+    solid = sim.solid_numpy()
+    poles = [(int(c[0, 0]) + R, int(c[0, 1]), int(c[0, 2])), (int(c[1, 0]) - R, int(c[1, 1]), int(c[1, 2]))]
+    assert [int(solid[p]) for p in poles] == [0, 1] and abs(poles[0][0] - poles[1][0]) == 1
+    phi0 = np.where(solid >= 0, 0.8, 0.0).astype(np.float32)   # stale "water" in every solid node, air around
+    sim.set_phi(phi0)                                           # set_phi applies the wetting condition
+    phi = sim.phi.numpy()
+    b = sim._bnodes.numpy()[:sim.n_boundary]
+    ghosts = phi[b[:, 0], b[:, 1], b[:, 2]]
+    assert all(phi[p] < 0.01 for p in poles), [float(phi[p]) for p in poles]
+    assert float(ghosts.max()) < 0.01   # every boundary node follows the air next to it
+
+
+def test_deep_evaporation_of_a_merged_cluster_between_near_touching_grains():
+    """Issue #5: the quadruplet (R = 6 lu, gap 1 lu, theta 50, W 4, rho ratio 1000) seeded, dried to 0.25 R^3,
+    wetted to 1.5 R^3 (the six bridges merge), then dried to 0.05 R^3 in 6 increments of 150 steps. Went
+    non-finite over the whole lattice at ~0.3 R^3 before: (1) stale ghost phi at the contact poles of grains 0-1
+    (above) and (2) one 1 lu phase shift removing 55-66 % of a cluster thinner than W (rev_sim.processes.
+    apply_to_solver, now at most MAX_SHIFT_FRACTION of the water per sub-shift). Each alone still failed (checked by
+    emulating the former kernel / passing max_frac=None). Now: finite, every target volume met."""
+    from rev_sim import processes
+
+    R = 6
+    shape, c = _tetrahedron(R)
+    sim = _sim(shape, _touching_poles_params(), centres=c, radii=[R] * 4, theta_deg=50.0)
+    phi, pairs = init.bridges(shape, c, [R] * 4, 1.5, 2.0, 4.0)
+    assert len(pairs) == 6
     sim.set_phi(phi)
-    _, n0 = _labels(phi > 0.5)
-    assert n0 == len(centres)
-    v0 = sim.water_volume()
-    sim.step(1)
+    assert _run(sim, 300) is None
+    plan = list(np.linspace(sim.water_volume(), 0.25 * R ** 3, 3)[1:])
+    plan += list(np.linspace(0.25 * R ** 3, 1.5 * R ** 3, 4)[1:])
+    plan += list(np.linspace(1.5 * R ** 3, 0.05 * R ** 3, 7)[1:])
+    for v in plan:
+        r = processes.apply_to_solver(sim, float(v) - sim.water_volume())
+        assert abs(r["volume_after"] - v) < 1e-3 * v, r
+        err = _run(sim, 150)
+        assert err is None, str(err)
+        assert abs(sim.water_volume() - v) < 1e-3 * v
     _finite(sim)
-    err = _run(sim, 400)
-    assert err is None, str(err)
-    a = _finite(sim)
-    _, n1 = _labels(a["phi"] > 0.5)
-    assert n1 == 1  # one drop
-    assert abs(sim.water_volume() - v0) / v0 < 1e-3
-    assert sim.diagnostics()["umax"] < 0.1
+    # the last increments (0.53 -> 0.05 R^3) needed several sub-shifts each: the relative bound was active
+    assert r["n_shifts"] > 5
