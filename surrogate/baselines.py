@@ -123,10 +123,14 @@ class VanGenuchten:
         s0 = np.median(s[pos])
         smax = max(float(Sr.min()) - 1e-6, 0.0)
 
+        la0 = float(np.log(1.0 / s0))
+
         def unpack(p):
-            alpha = np.exp(p[0]); n = 1.0 + np.exp(p[1])
-            m = np.exp(p[2]) if free_m else 1.0 - 1.0 / n
-            sres = smax / (1.0 + np.exp(-p[3])) if fit_S_res else 0.0
+            # bounded transforms: a flat or noisy branch can drive n -> 1 (exp(p1) underflows: n = 1.0 exactly, an
+            # invalid van Genuchten) or alpha, m to overflow; clipping keeps every trial model valid and finite
+            alpha = np.exp(np.clip(p[0], la0 - 25.0, la0 + 25.0)); n = 1.0 + np.exp(np.clip(p[1], -12.0, 6.0))
+            m = np.exp(np.clip(p[2], -12.0, 6.0)) if free_m else 1.0 - 1.0 / n
+            sres = smax / (1.0 + np.exp(-np.clip(p[3], -40.0, 40.0))) if fit_S_res else 0.0
             return alpha, n, m, sres
 
         def resid(p):

@@ -1,5 +1,7 @@
 """van Genuchten and Kool-Parker hysteresis scaling baselines (surrogate.baselines)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -101,3 +103,16 @@ def test_scaling_fit_and_state_errors():
         HysteresisState(np.array([0]), np.array([0.0]), np.array([1.0]))
     with pytest.raises(InputError, match="branch"):
         HysteresisState.initial(3, "sideways")
+
+
+def test_vg_fit_of_a_rising_branch_stays_a_valid_model():
+    # suction rising with S_r (small REV cells, data/README.md) drives the least-squares fit towards n -> 1 and
+    # m -> inf (unbounded: n = 1.0000000000000264, m = 4.2e12 here; in leave-one-case-out on a dense REV dataset
+    # exp(p1) underflowed to n = 1.0 exactly and the fit raised "n = 1.0: expected > 1"); the bounded transforms
+    # keep n > 1 and m finite, and the model evaluates and inverts finitely
+    s = np.array([1000.0, 1200, 1500, 1800, 2100, 2400])
+    Sr = np.array([0.2, 0.3, 0.4, 0.5, 0.6, 0.7])
+    vg = VanGenuchten.fit(s, Sr)
+    assert vg.n > 1.0 + 1e-7 and vg.m <= math.exp(6.0) + 1e-9 and math.isfinite(vg.alpha) and vg.alpha > 0
+    out = vg.Sr(np.geomspace(10.0, 1e6, 50))
+    assert np.all(np.isfinite(out)) and np.all((out >= 0) & (out <= 1))
