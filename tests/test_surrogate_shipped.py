@@ -58,3 +58,31 @@ def test_shipped_model_physics_on_dense_grids(shipped):
     assert out["p_cap"][0] == 0 and out["p_cap"][-1] == 0 and np.all((out["chi"] >= 0) & (out["chi"] <= 1))
     c, phi = m.strength(Sg, 0.4426, mk(Sg.size, "drying"))
     assert np.all(c >= 0) and c[0] == 0 and c[-1] == 0 and np.all((phi >= 10) & (phi <= 60))
+
+
+DEM_MODEL, DEM_DATA = ROOT / "data" / "model-dem.pt", ROOT / "data" / "rev-dem.h5"
+
+
+@pytest.mark.skipif(not (DEM_MODEL.exists() and DEM_DATA.exists()), reason="no dense-REV model/dataset")
+def test_dense_rev_model_reproduces_its_card_and_beats_every_baseline():
+    # data/model-dem.pt, trained on data/rev-dem.h5 (27-grain periodic DEM packings, a falling SWCC): its card
+    # cites the dataset, evaluate reproduces the card's held-out metrics, and on them the surrogate beats van
+    # Genuchten, the Kool-Parker scaling and chi = S_r on every target (data/MODEL.md, "Dense-REV model")
+    from rev_sim.dataset import open_dataset
+    from surrogate.api import load
+    from surrogate.evaluate import evaluate_cases, held_out_cases
+
+    m = load(DEM_MODEL, D50=1.4e-4, gamma=0.072)
+    tr = m.card["training"]
+    assert tr["dataset"] == "data/rev-dem.h5"
+    with open_dataset(DEM_DATA) as d:
+        assert d.content_hash() == tr["dataset_sha256"]
+    held, _ = held_out_cases(m, DEM_DATA)
+    met = evaluate_cases(m, held)["metrics"]
+    for k, v in m.card["metrics"].items():
+        if k.endswith("_rmse"):
+            assert met[k] == pytest.approx(v, rel=1e-9), k
+    for t in ("Sr", "suction", "p_cap"):
+        for b in ("vg", "scaling"):
+            assert met[f"surrogate_{t}_rmse"] < met[f"baseline_{b}_{t}_rmse"], (t, b, met)
+    assert met["surrogate_chi_rmse"] < met["baseline_bishop_chi_rmse"]
