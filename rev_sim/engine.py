@@ -175,6 +175,7 @@ class REVEngine:
         plan = scene.plan()
         self.duriez_wan = bool(scene.output.get("duriez_wan", True) if duriez_wan is None else duriez_wan)
         self.theta_now = scene.theta_drying   # the contact angle the solver imposes (built with theta_drying)
+        self.lbm_steps, self.result_states = 0, []   # LBM steps so far (lbm.max_steps), the states being recorded
         self.scene, self.device, self.plan = scene, device, plan
         self.snapshot_dir = Path(snapshot_dir) if snapshot_dir else None
         self.desc = progress_desc or scene.name
@@ -327,11 +328,19 @@ class REVEngine:
     # ------------------------------------------------------------------ processes
     def _relax(self, steps: int):
         lb = self.scene.lbm
+        # lbm.max_steps: the LBM step budget of the whole run (a cap against runaway scenes): no relaxation starts
+        # past it; the states recorded so far are kept, like after an instability
+        if self.lbm_steps >= lb["max_steps"]:
+            raise InstabilityError("LBM step budget", f"state {len(self.result_states)}", self.lbm_steps,
+                                   f"lbm.max_steps = {lb['max_steps']} reached (the states so far are kept); raise "
+                                   "it, or lower relax_steps / loosen lbm.tol")
         if self.dem is not None and self.sim is not None:
-            return self.dem.relax(int(steps), tol=lb["tol"])
-        ce = min(lb["check_every"], steps)
-        rep = self.sim.run_until_converged(max_steps=int(steps), check_every=int(ce), window=3, tol=lb["tol"],
-                                           progress_desc=f"{self.desc} relax")
+            rep = self.dem.relax(int(steps), tol=lb["tol"])
+        else:
+            ce = min(lb["check_every"], steps)
+            rep = self.sim.run_until_converged(max_steps=int(steps), check_every=int(ce), window=3, tol=lb["tol"],
+                                               progress_desc=f"{self.desc} relax")
+        self.lbm_steps += int(getattr(rep, "steps", steps))
         return rep
 
     def _increment_to(self, v_target: float, theta: float, relax: int, proc: int, kind: str, out: list) -> None:
@@ -357,10 +366,13 @@ class REVEngine:
             elif self.plan["dem"]:
                 self._build_dem()
             n_proc = len(self.scene.processes)
+            self.result_states = res.states
+            every = int(self.scene.output.get("every", 1))
             with bar(n_proc, desc=self.desc, unit="process") as pb:
                 for i, pr in enumerate(self.scene.processes):
                     self._run_process(i, pr, res.states)
-                    self._snapshot(res, i)
+                    if (i + 1) % every == 0 or i == n_proc - 1:   # output.every: snapshots every N processes
+                        self._snapshot(res, i)
                     pb.update(1)
         except InstabilityError as e:
             res.status, res.diagnosis = "failed", str(e)

@@ -175,3 +175,20 @@ def test_cli_run_check_and_plot(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "p.png").stat().st_size > 1000
+
+
+def test_lbm_step_budget_stops_the_run_and_keeps_the_states(tmp_path):
+    # lbm.max_steps = 100: the equilibrate state (60 steps) and the first evaporation increment (40 more: the
+    # budget is reached) are recorded; the next relaxation does not start: the run stops with the budget named and
+    # the recorded states are written (a failed case)
+    from rev_sim.dataset import open_dataset, validate
+    from rev_sim.engine import run_scene
+
+    out = tmp_path / "b.h5"
+    with pytest.raises(InstabilityError) as e:
+        run_scene(parse_scene(SCENE.replace("check_every = 20", "check_every = 20\nmax_steps = 100")), out=out)
+    assert "LBM step budget" in str(e.value) and "lbm.max_steps = 100" in str(e.value)
+    assert validate(out) == []
+    with open_dataset(out) as ds:
+        r = ds.read_case("pair")
+        assert r.status == "failed" and "max_steps" in r.diagnosis and len(r) == 2
