@@ -181,3 +181,17 @@ def test_swept_water_goes_back_to_the_bridge_that_lost_it():
     sim.set_solids(centres=cc, conserve_water=False)
     rep = restore_volume(sim, v1)
     assert rep["local"] is False and abs(right() - b1) / b1 > 1e-5
+
+
+def test_capillary_torque_is_the_antisymmetric_part_of_the_moments():
+    # T = r x F for a single face force r = (0, 0, R), F = (f, 0, 0): T = (0, R f, 0); a normal (pressure) force
+    # r || F gives no torque; several grains at once
+    from rev_sim.coupling import capillary_torques
+
+    R, f = 2.0, 3.0
+    r = np.array([[0.0, 0.0, R], [0.0, R, 0.0]])
+    F = np.array([[f, 0.0, 0.0], [0.0, f, 0.0]])
+    M = np.einsum("ni,nj->nij", r, F)
+    T = capillary_torques(M)
+    np.testing.assert_allclose(T, np.cross(r, F))
+    np.testing.assert_allclose(T[1], 0.0)
