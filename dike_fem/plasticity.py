@@ -15,7 +15,10 @@ Yield function and plastic potential (one function h of the angle alpha, alpha =
   a tan(phi') cos(psi), finite at psi = 0.
 * Implicit (backward Euler) return mapping: unknowns y = (sigma, dlambda), residual
   r = [sigma - sigma_n - C (deps - dlambda dg/dsigma), f(sigma)], Newton with the exact Jacobian dr/dy
-  (gradients and Hessian of f and g by batched torch autograd, float64) and backtracking on ||r||.
+  and backtracking on ||r||. The gradients and the Hessian of f and g are closed-form (:func:`h_derivatives`:
+  the invariant chain rule dh/dsigma = h_p dp/dsigma + h_J2 dJ2/dsigma + h_J3 dJ3/dsigma, likewise d2h),
+  evaluated once per iterate for f and g together and reused for the Jacobian and the consistent tangent;
+  ``ReturnMapping(derivatives="autograd")`` keeps the batched torch autograd path as the tested reference.
 * Tension beyond the apex (where psi < phi has no solution) returns with associated flow (a tension cut-off).
 * Consistent tangent by the implicit function theorem: dy/ddeps = (dr/dy)^-1 [C; 0], so
   C_tang = first four rows of (dr/dy)^-1 [C; 0]. Elastic points get C.
@@ -158,15 +161,162 @@ def _grad_hess(torch, sig, sin_a, cos_a, c, a_sin, hessian: bool):
     return h.detach(), dh.detach(), H
 
 
+_PDEV = np.array([[2.0, -1.0, -1.0, 0.0], [-1.0, 2.0, -1.0, 0.0], [-1.0, -1.0, 2.0, 0.0], [0.0, 0.0, 0.0, 3.0]]) / 3.0
+_DEV3 = np.array([1.0, 1.0, 1.0, 0.0]) / 3.0
+
+
+def _invariants(sig: np.ndarray, order: int) -> dict:
+    """p, J2, J3, the Lode sine u = sin(3 theta) and their derivatives in sigma (Mandel), batched (N, 4), numpy.
+
+    Same expressions as :func:`_h` (values agree to round-off). dJ2/dsigma = s (the deviator);
+    dJ3/dsigma = t = P_dev q with q = dJ3/ds (J3 = s_zz (s_xx s_yy - s_xy^2)), d2J3 = P_dev Q P_dev (Q = d2J3/ds2),
+    d2J2 = P_dev. u = -3 sqrt(3) J3 / (2 J2^(3/2)) is clamped to +-(1 - 1e-12) as in :func:`_h`; where the clamp
+    is active the derivatives through u are zero (as autograd gives them)."""
+    p = (sig[:, 0] + sig[:, 1] + sig[:, 2]) / 3.0
+    s0, s1, s2 = sig[:, 0] - p, sig[:, 1] - p, sig[:, 2] - p
+    s3 = sig[:, 3]
+    J2 = 0.5 * (s0 * s0 + s1 * s1 + s2 * s2 + s3 * s3) + 1e-30
+    J3 = s2 * (s0 * s1 - 0.5 * s3 * s3)
+    sJ2 = np.sqrt(J2)
+    arg0 = -(3.0 * math.sqrt(3.0) * J3) / (2.0 * J2 * sJ2)
+    lim = 1.0 - 1e-12
+    u = np.clip(arg0, -lim, lim)
+    inv = {"p": p, "J2": J2, "u": u, "th": np.arcsin(u) / 3.0}
+    if order >= 1:
+        free = (arg0 >= -lim) & (arg0 <= lim)
+        inv["s"] = np.stack([s0, s1, s2, s3], axis=1)
+        q = np.stack([s1 * s2, s0 * s2, s0 * s1 - 0.5 * s3 * s3, -s2 * s3], axis=1)
+        inv["t"] = q - (q[:, 0] + q[:, 1] + q[:, 2])[:, None] * _DEV3
+        u_J3 = np.where(free, -(3.0 * math.sqrt(3.0)) / (2.0 * J2 * sJ2), 0.0)
+        inv["u_J2"] = np.where(free, -1.5 * u / J2, 0.0)
+        inv["u_J3"] = u_J3
+        if order >= 2:
+            inv["u_J2J2"] = np.where(free, 3.75 * u / (J2 * J2), 0.0)
+            inv["u_J2J3"] = -1.5 * u_J3 / J2
+            Q = np.zeros((sig.shape[0], 4, 4))
+            Q[:, 0, 1] = Q[:, 1, 0] = s2
+            Q[:, 0, 2] = Q[:, 2, 0] = s1
+            Q[:, 1, 2] = Q[:, 2, 1] = s0
+            Q[:, 2, 3] = Q[:, 3, 2] = -s3
+            Q[:, 3, 3] = -s2
+            inv["d2J3"] = _PDEV @ Q @ _PDEV
+    return inv
+
+
+def _h_from_invariants(inv: dict, sin_a, cos_a, c, a_sin, order: int):
+    """h (module docstring), dh/dsigma (N, 4) and d2h/dsigma2 (N, 4, 4) from :func:`_invariants`, closed form.
+
+    With phi(J2, u) = J2 K(u)^2 and R = sqrt(phi + a_sin^2): h = p sin(alpha) + R - c cos(alpha). K is taken as a
+    function of u = sin(3 theta): the Abbo-Sloan polynomial A + B u + C u^2 beyond theta_T (smooth up to
+    theta = +-30 deg), cos(theta) - sin(alpha) sin(theta)/sqrt(3) with theta = asin(u)/3 inside. Chain rule:
+    R_a = phi_a / 2R, R_ab = phi_ab / 2R - phi_a phi_b / 4R^3 for a, b in (J2, J3) and
+    dh = sin(alpha) dp + R_J2 dJ2 + R_J3 dJ3, d2h = sum_ab R_ab dz_a (x) dz_b + R_J2 d2J2 + R_J3 d2J3
+    (d2p = 0)."""
+    th, u, J2 = inv["th"], inv["u"], inv["J2"]
+    sgn = np.where(th < 0, -1.0, 1.0)
+    ct, st = math.cos(THETA_T), math.sin(THETA_T)
+    c3, s3t, s6, c6 = math.cos(3 * THETA_T), math.sin(3 * THETA_T), math.sin(6 * THETA_T), math.cos(6 * THETA_T)
+    r3 = math.sqrt(3.0)
+    k1 = ct - sin_a * st / r3
+    k2 = sgn * st + sin_a * ct / r3
+    den = 18.0 * c3 ** 3
+    Cc = (-c3 * k1 - 3.0 * sgn * s3t * k2) / den
+    Bc = (sgn * s6 * k1 - 6.0 * c6 * k2) / den
+    Ac = -sin_a * sgn * st / r3 - Bc * sgn * s3t - Cc * s3t * s3t + ct
+    s3th = np.sin(3.0 * th)
+    cth, sth = np.cos(th), np.sin(th)
+    K_in = cth - sin_a * sth / r3
+    outer = np.abs(th) > THETA_T
+    K = np.where(outer, Ac + Bc * s3th + Cc * s3th * s3th, K_in)
+    R = np.sqrt(J2 * K * K + a_sin * a_sin)
+    h = inv["p"] * sin_a + R - c * cos_a
+    if order == 0:
+        return h, None, None
+    w = 1.0 - u * u
+    th_u = 1.0 / (3.0 * np.sqrt(w))
+    Kt_in = -sth - sin_a * cth / r3                      # dK/dtheta inside
+    K_u = np.where(outer, Bc + 2.0 * Cc * s3th, Kt_in * th_u)
+    phi_u = 2.0 * J2 * K * K_u
+    uJ2, uJ3 = inv["u_J2"], inv["u_J3"]
+    P2 = K * K + phi_u * uJ2                             # dphi/dJ2 (total)
+    P3 = phi_u * uJ3                                     # dphi/dJ3
+    iR = 0.5 / R
+    R2, R3 = P2 * iR, P3 * iR
+    s, t = inv["s"], inv["t"]
+    dh = R2[:, None] * s + R3[:, None] * t + sin_a[:, None] * _DEV3
+    if order == 1:
+        return h, dh, None
+    th_uu = u / (3.0 * w * np.sqrt(w))
+    K_uu = np.where(outer, 2.0 * Cc, -K_in * th_u * th_u + Kt_in * th_uu)
+    phi_2u = 2.0 * K * K_u
+    phi_uu = 2.0 * J2 * (K_u * K_u + K * K_uu)
+    f22 = 2.0 * phi_2u * uJ2 + phi_uu * uJ2 * uJ2 + phi_u * inv["u_J2J2"]
+    f23 = phi_2u * uJ3 + phi_uu * uJ2 * uJ3 + phi_u * inv["u_J2J3"]
+    f33 = phi_uu * uJ3 * uJ3
+    iR3 = iR * iR * iR * 2.0                            # 1 / 4R^3
+    R22 = f22 * iR - P2 * P2 * iR3
+    R23 = f23 * iR - P2 * P3 * iR3
+    R33 = f33 * iR - P3 * P3 * iR3
+    a_ = R22[:, None] * s + R23[:, None] * t             # H = s (x) a_ + t (x) b_ + R_J2 P_dev + R_J3 d2J3
+    b_ = R23[:, None] * s + R33[:, None] * t
+    H = s[:, :, None] * a_[:, None, :] + t[:, :, None] * b_[:, None, :] + R2[:, None, None] * _PDEV \
+        + R3[:, None, None] * inv["d2J3"]
+    return h, dh, H
+
+
+def h_derivatives(sig, sin_a, cos_a, c, a_sin, order: int = 2, method: str = "closed"):
+    """h, dh/dsigma (N, 4), d2h/dsigma2 (N, 4, 4) of the Abbo-Sloan function (numpy in, numpy out).
+
+    ``method`` "closed" (the invariant chain rule, :func:`_h_from_invariants`) or "autograd" (the reference,
+    :func:`_grad_hess`); ``order`` 0, 1 or 2 (higher entries None). For tests and diagnostics."""
+    require(method in ("closed", "autograd"), "method", method, "closed | autograd")
+    require(order in (0, 1, 2), "order", order, "0, 1 or 2")
+    sig = np.ascontiguousarray(np.asarray(sig, dtype=float).reshape(-1, 4))
+    n = sig.shape[0]
+    pr = [np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (n,))) for v in (sin_a, cos_a, c, a_sin)]
+    if method == "closed":
+        return _h_from_invariants(_invariants(sig, order), *pr, order)
+    torch = _torch()
+    x = torch.as_tensor(sig, dtype=torch.float64)
+    pt = [torch.as_tensor(v.copy(), dtype=torch.float64) for v in pr]
+    out = (_h(torch, x, *pt), None, None) if order == 0 else _grad_hess(torch, x, *pt, hessian=order == 2)
+    return tuple(None if v is None else v.detach().numpy() for v in out)
+
+
+def _solve_batched(J: np.ndarray, rhs: np.ndarray):
+    """x = J^-1 rhs for a batch (LAPACK gesv, LU with partial pivoting as torch.linalg.solve_ex) and the mask of
+    exactly singular J (x = 0 there).
+
+    numpy's batched solve raises when one matrix is singular; the batch is then bisected until the singular ones
+    are isolated (2 k log2(n) solves for k singular matrices, no per-matrix Python loop)."""
+    x = np.zeros(np.broadcast_shapes(rhs.shape, J.shape[:-1] + rhs.shape[-1:]))
+    sing = np.zeros(J.shape[0], dtype=bool)
+    todo = [np.arange(J.shape[0])]
+    while todo:
+        idx = todo.pop()
+        try:
+            x[idx] = np.linalg.solve(J[idx], rhs[idx])
+        except np.linalg.LinAlgError:
+            if idx.size == 1:
+                sing[idx] = True
+            else:
+                todo += [idx[: idx.size // 2], idx[idx.size // 2:]]
+    return x, sing
+
+
 class ReturnMapping:
     """Batched implicit return mapping (see the module docstring). ``tol`` is relative to the trial stress.
 
     Local Newton on y = (sigma, dlambda) with r_g = sigma - sigma_trial + dlambda C dg/dsigma and
     r_f = f(sigma) / (c' cos phi'), Jacobian [[I + dlambda C d2g, C dg], [df / (c' cos phi'), 0]], backtracking
-    on ||r||; derivatives of f and g by batched autograd (torch, float64)."""
+    on ||r||. ``derivatives="closed"`` (default): f, g and their derivatives in closed form
+    (:func:`_h_from_invariants`), computed once per iterate from shared invariants and kept for the Jacobian
+    and the consistent tangent; ``"autograd"``: the reference, batched reverse-mode autograd (1 + 4 passes per
+    Jacobian, 2 per residual), same iteration otherwise (torch, float64)."""
 
-    def __init__(self, tol: float = 1e-10, max_iter: int = 15):
-        self.tol, self.max_iter = tol, max_iter
+    def __init__(self, tol: float = 1e-10, max_iter: int = 15, derivatives: str = "closed"):
+        require(derivatives in ("closed", "autograd"), "derivatives", derivatives, "closed | autograd")
+        self.tol, self.max_iter, self.derivatives = tol, max_iter, derivatives
         self.last_stats: dict = {}
 
     def __call__(self, deps: np.ndarray, sig_n: np.ndarray, prm: PointParams, want_tangent: bool = True,
@@ -175,7 +325,6 @@ class ReturnMapping:
 
         ``warm`` = (sigma, dlambda) of a previous evaluation (same points): the local Newton starts there where it
         was plastic (the global Newton iterates change little), else at the elastic trial."""
-        torch = _torch()
         deps = np.asarray(deps, dtype=float).reshape(-1, 4)
         sig_n = np.asarray(sig_n, dtype=float).reshape(-1, 4)
         N = deps.shape[0]
@@ -196,8 +345,12 @@ class ReturnMapping:
         apex = p_tr * sphi + as_f - c_eff * cphi > -0.05 * c_apex * cphi
         spsi, cpsi = np.where(apex, sphi, spsi), np.where(apex, cphi, cpsi)
         as_g = np.where(apex, as_f, as_g)
-        T = lambda v: torch.as_tensor(np.ascontiguousarray(v), dtype=torch.float64)  # noqa: E731
-        f_tr = _h(torch, T(sig_tr), T(sphi), T(cphi), T(c_eff), T(as_f)).numpy()
+        if self.derivatives == "closed":
+            f_tr = _h_from_invariants(_invariants(sig_tr, 0), sphi, cphi, c_eff, as_f, 0)[0]
+        else:
+            torch = _torch()
+            T = lambda v: torch.as_tensor(np.ascontiguousarray(v), dtype=torch.float64)  # noqa: E731
+            f_tr = _h(torch, T(sig_tr), T(sphi), T(cphi), T(c_eff), T(as_f)).numpy()
         plastic = f_tr > 1e-10 * (c_apex * cphi + np.abs(sig_tr[:, :3]).sum(1) * sphi + 1.0)
         sig = sig_tr.copy()
         Ct = C.copy() if want_tangent else None
@@ -206,80 +359,25 @@ class ReturnMapping:
         it_max, unconv, n_tip = 0, 0, 0
         if idx.size:
             n = idx.size
-            Ci = T(C[idx])
-            str_ = T(sig_tr[idx])
-            pf = (T(sphi[idx]), T(cphi[idx]), T(c_eff[idx]), T(as_f[idx]))
-            pg = (T(spsi[idx]), T(cpsi[idx]), T(c_eff[idx]), T(as_g[idx]))
-            fscale = T(c_apex[idx] * cphi[idx])
-            scale = T(np.abs(sig_tr[idx]).max(1) + c_apex[idx] + 1.0)
-            y = torch.cat([str_.clone(), torch.zeros(n, 1, dtype=torch.float64)], dim=1)
+            pf = (sphi[idx], cphi[idx], c_eff[idx], as_f[idx])
+            pg = (spsi[idx], cpsi[idx], c_eff[idx], as_g[idx])
+            fscale = c_apex[idx] * cphi[idx]
+            scale = np.abs(sig_tr[idx]).max(1) + c_apex[idx] + 1.0
+            y = np.concatenate([sig_tr[idx], np.zeros((n, 1))], axis=1)
             if warm is not None and warm[0].shape == (N, 4):
                 ws, wl = warm[0][idx], warm[1][idx]
-                ok = torch.as_tensor(wl > 0)
-                y0 = torch.cat([T(ws), T(wl)[:, None]], dim=1)
-                y = torch.where(ok[:, None], y0, y)
-
-            def resid(yy, sel):
-                s_, dl = yy[:, :4], yy[:, 4]
-                fv, _, _ = _grad_hess(torch, s_, *[q[sel] for q in pf], hessian=False)
-                _, dg, _ = _grad_hess(torch, s_, *[q[sel] for q in pg], hessian=False)
-                rg = s_ - str_[sel] + dl[:, None] * torch.einsum("nij,nj->ni", Ci[sel], dg)
-                rf = fv / fscale[sel]
-                r = torch.cat([rg, rf[:, None]], dim=1)
-                return r, torch.sqrt((rg ** 2).sum(1)) / scale[sel] + torch.abs(rf)
-
-            def jac(yy, sel):
-                s_, dl = yy[:, :4], yy[:, 4]
-                _, df, _ = _grad_hess(torch, s_, *[q[sel] for q in pf], hessian=False)
-                _, dg, Hg = _grad_hess(torch, s_, *[q[sel] for q in pg], hessian=True)
-                m = s_.shape[0]
-                Jm = torch.zeros(m, 5, 5, dtype=torch.float64)
-                Jm[:, :4, :4] = torch.eye(4, dtype=torch.float64) + dl[:, None, None] * torch.bmm(Ci[sel], Hg)
-                Jm[:, :4, 4] = torch.einsum("nij,nj->ni", Ci[sel], dg)
-                Jm[:, 4, :4] = df / fscale[sel][:, None]
-                return Jm
-
-            allsel = torch.arange(n)
-            r_all, rn_all = resid(y, allsel)
-            for it in range(self.max_iter):
-                active = rn_all >= self.tol
-                if not bool(active.any()):
-                    break
-                todo = torch.nonzero(active).flatten()
-                J = jac(y[todo], todo)
-                dy, inf = torch.linalg.solve_ex(J, -r_all[todo].unsqueeze(-1))
-                dy = torch.where((inf != 0)[:, None], torch.zeros_like(dy[..., 0]), dy[..., 0])
-                dy = torch.nan_to_num(dy, nan=0.0, posinf=0.0, neginf=0.0)
-                alpha = torch.ones(todo.numel(), dtype=torch.float64)
-                y_new = y[todo] + dy
-                r_new, rn_new = resid(y_new, todo)
-                rn_old = rn_all[todo]
-                for _ in range(8):
-                    bad = ~(rn_new < rn_old) | torch.isnan(rn_new)
-                    if not bool(bad.any()):
-                        break
-                    alpha = torch.where(bad, 0.5 * alpha, alpha)
-                    b = torch.nonzero(bad).flatten()
-                    y_new[b] = y[todo[b]] + alpha[b, None] * dy[b]
-                    r_new[b], rn_new[b] = resid(y_new[b], todo[b])
-                y[todo] = y_new
-                r_all[todo] = r_new
-                rn_all[todo] = rn_new
-                it_max = it + 1
-            bad = (rn_all >= max(self.tol * 1e3, 1e-7)).numpy()
+                y = np.where((wl > 0)[:, None], np.concatenate([ws, wl[:, None]], axis=1), y)
+            newton = self._newton_closed if self.derivatives == "closed" else self._newton_autograd
+            y, rn_all, it_max, ct = newton(y, C[idx], sig_tr[idx], pf, pg, fscale, scale, want_tangent)
+            bad = rn_all >= max(self.tol * 1e3, 1e-7)
             # near the tip of the cone the Lode-angle terms make the local Newton stall (J2 -> 0): a trial state
             # in the tip's normal cone returns to the tip itself, p = c' cot(phi') - a, with a zero (perfectly
             # plastic apex) tangent, regularised at 1e-6 C (de Souza Neto et al. 2008, section 8.2)
             tip = bad & apex[idx]
             unconv = int((bad & ~tip).sum())
-            sig[idx] = y[:, :4].numpy()
-            dlam[idx] = y[:, 4].numpy()
+            sig[idx] = y[:, :4]
+            dlam[idx] = y[:, 4]
             if want_tangent:
-                J = jac(y, allsel)
-                dy_deps, inf = torch.linalg.solve_ex(J, torch.cat([Ci, torch.zeros(n, 1, 4, dtype=torch.float64)], 1))
-                ct = dy_deps[:, :4, :].numpy()
-                sing = (inf != 0).numpy() | ~np.isfinite(ct).all(axis=(1, 2))
-                ct[sing] = C[idx][sing]
                 Ct[idx] = ct
             if tip.any():
                 it_ = idx[tip]
@@ -293,6 +391,153 @@ class ReturnMapping:
         self.last_stats = {"n_points": N, "n_plastic": int(idx.size), "local_iterations": it_max,
                            "unconverged": unconv, "apex": int((apex & plastic).sum()), "tip_returns": n_tip}
         return sig, Ct, plastic, dlam
+
+
+    # ------------------------------------------------------------------ local Newton, two derivative paths
+    def _newton_autograd(self, y, C, str_np, pf, pg, fscale, scale, want_tangent):
+        """The reference: torch, derivatives of f and g by batched reverse-mode autograd (:func:`_grad_hess`).
+
+        Returns (y (n, 5), ||r|| (n,), iterations, consistent tangent rows (n, 4, 4) or None)."""
+        torch = _torch()
+        T = lambda v: torch.as_tensor(np.ascontiguousarray(v), dtype=torch.float64)  # noqa: E731
+        n = y.shape[0]
+        Ci, str_, fscale, scale = T(C), T(str_np), T(fscale), T(scale)
+        pf, pg = tuple(T(v) for v in pf), tuple(T(v) for v in pg)
+        y = T(y).clone()
+
+        def resid(yy, sel):
+            s_, dl = yy[:, :4], yy[:, 4]
+            fv, _, _ = _grad_hess(torch, s_, *[q[sel] for q in pf], hessian=False)
+            _, dg, _ = _grad_hess(torch, s_, *[q[sel] for q in pg], hessian=False)
+            rg = s_ - str_[sel] + dl[:, None] * torch.einsum("nij,nj->ni", Ci[sel], dg)
+            rf = fv / fscale[sel]
+            r = torch.cat([rg, rf[:, None]], dim=1)
+            return r, torch.sqrt((rg ** 2).sum(1)) / scale[sel] + torch.abs(rf)
+
+        def jac(yy, sel):
+            s_, dl = yy[:, :4], yy[:, 4]
+            _, df, _ = _grad_hess(torch, s_, *[q[sel] for q in pf], hessian=False)
+            _, dg, Hg = _grad_hess(torch, s_, *[q[sel] for q in pg], hessian=True)
+            m = s_.shape[0]
+            Jm = torch.zeros(m, 5, 5, dtype=torch.float64)
+            Jm[:, :4, :4] = torch.eye(4, dtype=torch.float64) + dl[:, None, None] * torch.bmm(Ci[sel], Hg)
+            Jm[:, :4, 4] = torch.einsum("nij,nj->ni", Ci[sel], dg)
+            Jm[:, 4, :4] = df / fscale[sel][:, None]
+            return Jm
+
+        allsel = torch.arange(n)
+        r_all, rn_all = resid(y, allsel)
+        it_max = 0
+        for it in range(self.max_iter):
+            active = rn_all >= self.tol
+            if not bool(active.any()):
+                break
+            todo = torch.nonzero(active).flatten()
+            J = jac(y[todo], todo)
+            dy, inf = torch.linalg.solve_ex(J, -r_all[todo].unsqueeze(-1))
+            dy = torch.where((inf != 0)[:, None], torch.zeros_like(dy[..., 0]), dy[..., 0])
+            dy = torch.nan_to_num(dy, nan=0.0, posinf=0.0, neginf=0.0)
+            alpha = torch.ones(todo.numel(), dtype=torch.float64)
+            y_new = y[todo] + dy
+            r_new, rn_new = resid(y_new, todo)
+            rn_old = rn_all[todo]
+            for _ in range(8):
+                bad = ~(rn_new < rn_old) | torch.isnan(rn_new)
+                if not bool(bad.any()):
+                    break
+                alpha = torch.where(bad, 0.5 * alpha, alpha)
+                b = torch.nonzero(bad).flatten()
+                y_new[b] = y[todo[b]] + alpha[b, None] * dy[b]
+                r_new[b], rn_new[b] = resid(y_new[b], todo[b])
+            y[todo] = y_new
+            r_all[todo] = r_new
+            rn_all[todo] = rn_new
+            it_max = it + 1
+        ct = None
+        if want_tangent:
+            J = jac(y, allsel)
+            dy_deps, inf = torch.linalg.solve_ex(J, torch.cat([Ci, torch.zeros(n, 1, 4, dtype=torch.float64)], 1))
+            ct = dy_deps[:, :4, :].numpy()
+            sing = (inf != 0).numpy() | ~np.isfinite(ct).all(axis=(1, 2))
+            ct[sing] = C[sing]
+        return y.numpy(), rn_all.numpy(), it_max, ct
+
+    def _newton_closed(self, y, C, str_, pf, pg, fscale, scale, want_tangent):
+        """The same iteration as :meth:`_newton_autograd` in numpy with closed-form derivatives.
+
+        One evaluation per iterate gives r, ||r|| and D = (df, dg, d2g) (the invariants shared by f and g); D is
+        kept per point and gives the Jacobian of the next iteration and, at the converged state, the consistent
+        tangent without evaluating anything again. Converged points are skipped (as in the reference)."""
+        n = y.shape[0]
+        y = y.copy()
+
+        def resid(yy, sel, order=2):
+            """r, ||r|| and D = (df, C dg, d2g) at yy (d2g None with order=1: the backtracking trials)."""
+            s_, dl = yy[:, :4], yy[:, 4]
+            inv = _invariants(s_, order)
+            fv, df, _ = _h_from_invariants(inv, *[q[sel] for q in pf], 1)
+            _, dg, Hg = _h_from_invariants(inv, *[q[sel] for q in pg], order)
+            Cs = C[sel]
+            Cdg = (Cs @ dg[:, :, None])[:, :, 0]
+            rg = s_ - str_[sel] + dl[:, None] * Cdg
+            rf = fv / fscale[sel]
+            r = np.concatenate([rg, rf[:, None]], axis=1)
+            return r, np.sqrt((rg ** 2).sum(1)) / scale[sel] + np.abs(rf), (df, Cdg, Hg)
+
+        def jac(yy, sel, D):
+            dl = yy[:, 4]
+            df, Cdg, Hg = D
+            m = yy.shape[0]
+            Jm = np.zeros((m, 5, 5))
+            Jm[:, :4, :4] = np.eye(4) + dl[:, None, None] * (C[sel] @ Hg)
+            Jm[:, :4, 4] = Cdg
+            Jm[:, 4, :4] = df / fscale[sel][:, None]
+            return Jm
+
+        allsel = np.arange(n)
+        r_all, rn_all, D_all = resid(y, allsel)
+        it_max = 0
+        for it in range(self.max_iter):
+            todo = np.nonzero(rn_all >= self.tol)[0]
+            if todo.size == 0:
+                break
+            J = jac(y[todo], todo, tuple(d[todo] for d in D_all))
+            dy, sing = _solve_batched(J, -r_all[todo][:, :, None])
+            dy = dy[:, :, 0]
+            dy[sing] = 0.0
+            dy = np.nan_to_num(dy, nan=0.0, posinf=0.0, neginf=0.0)
+            alpha = np.ones(todo.size)
+            y_new = y[todo] + dy
+            r_new, rn_new, D_new = resid(y_new, todo)
+            rn_old = rn_all[todo]
+            for _ in range(8):
+                bad = ~(rn_new < rn_old) | np.isnan(rn_new)
+                if not bad.any():
+                    break
+                alpha = np.where(bad, 0.5 * alpha, alpha)
+                b = np.nonzero(bad)[0]
+                y_new[b] = y[todo[b]] + alpha[b, None] * dy[b]
+                r_new[b], rn_new[b], Db = resid(y_new[b], todo[b], order=1)
+                D_new[0][b], D_new[1][b] = Db[0], Db[1]
+            moved = np.nonzero(alpha < 1.0)[0]       # backtracked: d2g at the accepted point
+            if moved.size:
+                inv = _invariants(y_new[moved, :4], 2)
+                D_new[2][moved] = _h_from_invariants(inv, *[q[todo[moved]] for q in pg], 2)[2]
+            y[todo] = y_new
+            r_all[todo] = r_new
+            rn_all[todo] = rn_new
+            for d_all, d_new in zip(D_all, D_new):
+                d_all[todo] = d_new
+            it_max = it + 1
+        ct = None
+        if want_tangent:
+            J = jac(y, allsel, D_all)
+            with np.errstate(all="ignore"):
+                dy_deps, sing = _solve_batched(J, np.concatenate([C, np.zeros((n, 1, 4))], axis=1))
+            ct = dy_deps[:, :4, :].copy()
+            sing = sing | ~np.isfinite(ct).all(axis=(1, 2))
+            ct[sing] = C[sing]
+        return y, rn_all, it_max, ct
 
 
 def yield_value(sig: np.ndarray, prm: PointParams) -> np.ndarray:
