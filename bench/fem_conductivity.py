@@ -19,8 +19,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
+from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # fem_infiltration_vs_mesh
 K_SAT, RAIN, T_END = 1e-5, 5e-5, 3600.0
 VARIANTS = (("gauss", "exact"), ("interpolated", "exact"), ("loglinear", "exact"))
 # also measured: "interpolated/gauss" (the approximate Jacobian; slow: run it with --cells 40,160)
@@ -33,28 +36,13 @@ def _solver_cls(jac: str):
 
 
 def dry(h0: float, n: int, conductivity: str, jac: str) -> dict:
-    import numpy as np
+    from fem_infiltration_vs_mesh import rain_column
 
-    import dike_fem._dolfinx  # noqa: F401
-    from mpi4py import MPI
-    import dolfinx
-
-    from dike_fem.constitutive import GAMMA_W, HydraulicMaterial
-    from dike_fem.scenarios import HydraulicScenario, RainEvent
-    from dike_fem.seepage import SeepageBoundaries, SeepageOptions
-    from dike_fem.seepage_cases import facet_tags
+    from dike_fem.constitutive import GAMMA_W
     from rev2dike.errors import InstabilityError
-    from surrogate.baselines import VanGenuchten
 
-    mesh = dolfinx.mesh.create_interval(MPI.COMM_WORLD, n, [0.0, 1.0])
-    ft = facet_tags(mesh, {1: lambda x: np.isclose(x[0], 0.0), 2: lambda x: np.isclose(x[0], 1.0)})
-    mat = HydraulicMaterial(k_sat=K_SAT, porosity=0.4, name="sand",
-                            retention=VanGenuchten(alpha=3.0 / GAMMA_W, n=2.5, S_res=0.05))
-    sc = HydraulicScenario(t_end=T_END, rain=RainEvent(RAIN, T_END, start=0.0))
     t0 = time.perf_counter()
-    s = _solver_cls(jac)(mesh, {None: mat}, facet_tags=ft, boundaries=SeepageBoundaries(rain=(2,)), scenario=sc,
-                         initial=h0, options=SeepageOptions(dt_initial=60.0, dt_max=120.0, h_pond=0.0,
-                                                            conductivity=conductivity))
+    s = rain_column(h0, n, _solver_cls(jac), conductivity=conductivity)
     err = None
     try:
         s.run()

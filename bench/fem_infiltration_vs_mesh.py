@@ -24,7 +24,9 @@ BEGIN, END = "<!-- sve-fem-infiltration:begin -->", "<!-- sve-fem-infiltration:e
 K_SAT, RAIN, T_END = 1e-5, 5e-5, 3600.0
 
 
-def run(h0: float, n: int) -> dict:
+def rain_column(h0: float, n: int, solver_cls=None, **options):
+    """The 1-m column of this bench (n cells, uniform head h0, rain 5 K_sat for 1 h, ponding at h = 0) as a
+    RichardsSolver (or ``solver_cls``) with SeepageOptions(dt_initial=60, dt_max=120, h_pond=0, **options)."""
     import numpy as np
 
     import dike_fem._dolfinx  # noqa: F401
@@ -35,7 +37,6 @@ def run(h0: float, n: int) -> dict:
     from dike_fem.scenarios import HydraulicScenario, RainEvent
     from dike_fem.seepage import RichardsSolver, SeepageBoundaries, SeepageOptions
     from dike_fem.seepage_cases import facet_tags
-    from rev2dike.errors import InstabilityError
     from surrogate.baselines import VanGenuchten
 
     mesh = dolfinx.mesh.create_interval(MPI.COMM_WORLD, n, [0.0, 1.0])
@@ -43,9 +44,18 @@ def run(h0: float, n: int) -> dict:
     mat = HydraulicMaterial(k_sat=K_SAT, porosity=0.4, name="sand",
                             retention=VanGenuchten(alpha=3.0 / GAMMA_W, n=2.5, S_res=0.05))
     sc = HydraulicScenario(t_end=T_END, rain=RainEvent(RAIN, T_END, start=0.0))
+    return (solver_cls or RichardsSolver)(mesh, {None: mat}, facet_tags=ft, boundaries=SeepageBoundaries(rain=(2,)),
+                                          scenario=sc, initial=h0,
+                                          options=SeepageOptions(dt_initial=60.0, dt_max=120.0, h_pond=0.0,
+                                                                 **options))
+
+
+def run(h0: float, n: int) -> dict:
+    from dike_fem.constitutive import GAMMA_W
+    from rev2dike.errors import InstabilityError
+
     t0 = time.perf_counter()
-    s = RichardsSolver(mesh, {None: mat}, facet_tags=ft, boundaries=SeepageBoundaries(rain=(2,)), scenario=sc,
-                       initial=h0, options=SeepageOptions(dt_initial=60.0, dt_max=120.0, h_pond=0.0))
+    s = rain_column(h0, n)
     err = None
     try:
         s.run()
