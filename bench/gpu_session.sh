@@ -8,6 +8,8 @@
 #   lbm-mem  LBM bench at the largest cube that fits the card (memory.largest_cube, aa, D3Q19), 20 steps
 #   lbm-regs register cap x block size of the AA hydro kernels (REV2DIKE_LBM_MAXREG x REV2DIKE_LBM_BLOCK, 6 pairs)
 #            at 256^3, both phase lattices (12 runs)
+#   float16  float16 population storage (issue #10): LBM bench at 256^3, kernel aa, storages float32 and float16,
+#            phase lattices D3Q7 and D3Q19 (4 runs; MLUPS, bytes per node and fraction of the copy bound)
 #   lbm-error  speed against error of the LBM (bench/lbm_speed_vs_error.py --gpu: R = 8..24 lu, W = 3..6; run it
 #            alone with STEP_TIMEOUT=580: its time on the card is not measured yet)
 #   dem      DEM bench: 3,750 and 100,000 grains
@@ -53,6 +55,9 @@ for step in "$@"; do
            REV2DIKE_LBM_MAXREG=$r REV2DIKE_LBM_BLOCK=$b run lbm_regs${r}_b${b}_$ph python3 bench/lbm_bench.py \
              --device cuda --size 256 --kernel aa --phase-lattice $ph --steps 200 \
              --json "$OUT/lbm_regs${r}_b${b}_$ph.json"; done; done;;
+    float16) for ph in D3Q7 D3Q19; do for st in float32 float16; do
+           run lbm_f16_256_${ph}_$st python3 bench/lbm_bench.py --device cuda --size 256 --kernel aa \
+             --phase-lattice $ph --storage $st --steps 200 --json "$OUT/lbm_f16_256_${ph}_$st.json"; done; done;;
     lbm-error) run lbm_error python3 bench/lbm_speed_vs_error.py --device cuda --gpu --json "$OUT/lbm_error.json" \
            --out "$OUT/fig_lbm_error";;
     dem) for g in 3750 100000; do run dem_$g $R2D bench dem --grains $g --json "$OUT/dem_$g.json"; done;;

@@ -223,7 +223,8 @@ class REVEngine:
         except ImportError:
             check_fits = None
         if check_fits is not None:
-            check_fits(self.shape, self.units.params.phase_lattice, self.device)
+            check_fits(self.shape, self.units.params.phase_lattice, self.device,
+                       storage=getattr(self.units.params, "storage", "float32"))
         self.sim = PhaseFieldLBM(self.shape, self.units.params, device=self.device,
                                  centres=self.c_lu if len(self.r_lu) else None,
                                  radii=self.r_lu if len(self.r_lu) else None, theta_deg=sc.theta_drying)

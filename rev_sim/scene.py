@@ -58,7 +58,8 @@ _ALLOWED = {
     "material": {"density", "young", "friction_deg", "damping", "alpha_t"},
     "fluid": {"gamma", "rho_l", "rho_g", "nu_l", "nu_g"},
     "wetting": {"theta_drying", "theta_wetting"},
-    "lbm": {"W", "M", "gamma_lu", "rho_ref", "relax_steps", "check_every", "tol", "min_nodes_per_radius", "max_steps"},
+    "lbm": {"W", "M", "gamma_lu", "rho_ref", "relax_steps", "check_every", "tol", "min_nodes_per_radius", "max_steps",
+            "storage"},
     "coupling": {"n_ratio", "n", "m", "max_shift", "allow_large_shift"},
     "confinement": {"kind", "stress", "box"},
     "dem": {"gravity", "dt_safety"},
@@ -264,7 +265,10 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
            "check_every": _num(lb, "check_every", "lbm", 100, lo=1, integer=True),
            "tol": _num(lb, "tol", "lbm", 1e-4, lo=0, lo_open=True),
            "max_steps": _num(lb, "max_steps", "lbm", 10**7, lo=1, integer=True),
-           "min_nodes_per_radius": _num(lb, "min_nodes_per_radius", "lbm", MIN_NODES_PER_RADIUS, lo=1)}
+           "min_nodes_per_radius": _num(lb, "min_nodes_per_radius", "lbm", MIN_NODES_PER_RADIUS, lo=1),
+           "storage": lb.get("storage", "float32")}
+    require(lbm["storage"] in ("float32", "float16"), "lbm.storage", lbm["storage"],
+            "float32 or float16 (populations stored in half precision, arithmetic in float32)")
     require(lbm["W"] < min(shape) / 2, "lbm.W", lbm["W"], f"an interface width below half the box ({min(shape) / 2})")
 
     cp = _table(d.get("coupling", {}), "coupling", _ALLOWED["coupling"])
@@ -394,4 +398,5 @@ def units_of(scene: Scene):
     f = scene.fluid
     return from_si(gamma=f["gamma"], rho_l=f["rho_l"], rho_g=f["rho_g"], nu_l=f["nu_l"], nu_g=f["nu_g"],
                    dx=scene.dx, theta_deg=scene.theta_drying, W=scene.lbm["W"], M=scene.lbm["M"],
-                   gamma_lu=scene.lbm["gamma_lu"], rho_ref=scene.lbm["rho_ref"])
+                   gamma_lu=scene.lbm["gamma_lu"], rho_ref=scene.lbm["rho_ref"],
+                   storage=scene.lbm.get("storage", "float32"))

@@ -325,7 +325,8 @@ def bridge_rupture(size: str = "ci", device: str = "cpu") -> Outcome:
             cen[0, 0] -= 0.5
             cen[1, 0] += 0.5
             sim.set_solids(centres=cen)
-            processes.restore_volume(sim, v0)
+            with sim.populations_float32("g"):   # float32 view of g for any storage (rev_sim.lbm.solver)
+                processes.restore_volume(sim, v0)
             sim._mass0 = sim.water_volume()  # set_solids set the reference before the volume was restored
             a = _advance(out, sim, c["per_lu"], c["per_lu"])
             axis = a["phi"][:, iy, iz][int(cen[0, 0] + R) + 1: int(cen[1, 0] - R)]

@@ -51,6 +51,7 @@ class LatticeParams:
     gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)  # body acceleration
     phase_lattice: str = "D3Q7"  # D3Q7 or D3Q19 for g
     visc_mode: str = "nu_linear"  # nu_linear | mu_linear
+    storage: str = "float32"     # populations f, g stored as float32 | float16 (arithmetic float32; issue #10)
 
     @property
     def beta(self) -> float:      # Eq. 3.3
@@ -78,6 +79,9 @@ class LatticeParams:
                 "D3Q7 or D3Q19")
         require(self.visc_mode in ("nu_linear", "mu_linear"), "lbm.visc_mode", self.visc_mode,
                 "nu_linear or mu_linear")
+        require(self.storage in ("float32", "float16", "float16-plain", "float16-centred"), "lbm.storage",
+                self.storage, "float32 or float16 (float16-plain, float16-centred: other encodings for comparison, "
+                "rev_sim.lbm.codegen.STORAGES)")
         for name in ("gamma", "rho_l", "rho_g", "nu_l", "nu_g", "M"):
             v = getattr(self, name)
             require(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"lbm.{name}", v, "a finite float > 0")
@@ -167,7 +171,7 @@ def from_si(*, gamma: float, rho_l: float, rho_g: float, nu_l: float, nu_g: floa
             theta_deg: float | None = None, gravity: tuple[float, float, float] = (0.0, 0.0, 0.0),
             W: float = 5.0, M: float = 0.1, gamma_lu: float | None = None, rho_ref: float = 1.0,
             phase_lattice: str = "D3Q7", visc_mode: str = "nu_linear",
-            box_height_lu: float | None = None) -> UnitSystem:
+            box_height_lu: float | None = None, storage: str = "float32") -> UnitSystem:
     """Build the unit system from SI inputs (N/m, kg/m^3, m^2/s, m, degrees, m/s^2).
 
     ``gamma_lu=None`` picks the smallest stable value of ``GAMMA_LU_CHOICES``; an explicit value is checked and
@@ -194,7 +198,7 @@ def from_si(*, gamma: float, rho_l: float, rho_g: float, nu_l: float, nu_g: floa
         nug = C_t * nu_g / dx ** 2
         g_lu = tuple(float(g) * C_t ** 2 / dx for g in gravity)
         prm = LatticeParams(gamma=glu, W=W, rho_l=rho_l / rho_ref, rho_g=rho_g / rho_ref, nu_l=nul, nu_g=nug, M=M,
-                            gravity=g_lu, phase_lattice=phase_lattice, visc_mode=visc_mode)
+                            gravity=g_lu, phase_lattice=phase_lattice, visc_mode=visc_mode, storage=storage)
         del cs2
         return UnitSystem(C_L=dx, C_t=C_t, C_rho=rho_ref, params=prm, theta_deg=theta_deg)
 

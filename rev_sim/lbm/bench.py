@@ -71,7 +71,8 @@ def bench_lbm(ctx) -> None:
     sim.check_stability()
     fluid = int(np.count_nonzero(sim.solid.numpy() < 0))
     mlups = n ** 3 * steps / dt / 1e6
-    bpn = codegen.bytes_per_node(phase, kernel)
+    storage = sim.storage  # params default float32, or REV2DIKE_LBM_STORAGE (bench/lbm_bench.py --storage)
+    bpn = codegen.bytes_per_node(phase, kernel, storage)
     # the wetting kernel per boundary node: 12 (node) + 12 (normal) + 4 (solid) + 8 * (4 + 4) corners + 4 store
     wet_b = sim.n_boundary * (12 + 12 + 4 + 64 + 4) / n ** 3
     bpn_tot = bpn + wet_b
@@ -87,15 +88,18 @@ def bench_lbm(ctx) -> None:
     ctx.metric("fluid_fraction", fluid / n ** 3, unit="-")
     ctx.metric("steps_timed", steps, unit="steps")
     ctx.metric("ms_per_step", 1e3 * dt / steps, unit="ms")
-    nb = memory.node_bytes(phase, kernel)
+    nb = memory.node_bytes(phase, kernel, storage=storage)
+    ctx.metric("population_bytes", codegen.STORAGE_BYTES[storage], unit="B")  # per stored population
     free, total = memory.device_memory(ctx.device)
     ctx.metric("memory_B_per_node", nb.peak, unit="B")
     if kernel == "aa":
         ctx.metric("cuda_max_registers", codegen.max_registers(phase) or 0, unit="regs")  # tuned default or REV2DIKE_LBM_MAXREG
         ctx.metric("cuda_block_dim", sim._block_dim, unit="threads")  # REV2DIKE_LBM_BLOCK
-    ctx.metric("largest_cube_on_device", memory.largest_cube(total, phase, kernel), unit="nodes per side")
+    ctx.metric("largest_cube_on_device", memory.largest_cube(total, phase, kernel, storage=storage),
+               unit="nodes per side")
     detail = "; ".join(f"{k}: " + ", ".join(f"{a} {b} B {rw}" for a, b, rw in v)
-                       for k, v in codegen.traffic(phase, kernel).items())
-    ctx.note(f"kernel {kernel}; phase lattice {phase}; traffic per node: {detail}; wetting {wet_b:.2f} B/node "
+                       for k, v in codegen.traffic(phase, kernel, storage).items())
+    ctx.note(f"kernel {kernel}; storage {storage}; phase lattice {phase}; "
+             f"traffic per node: {detail}; wetting {wet_b:.2f} B/node "
              f"({sim.n_boundary} boundary nodes); memory {nb.peak:.0f} B/node (total {total / 1e9:.3g} GB)")
     ctx.note("MLUPS counts all n^3 nodes (solid ones return early)")

@@ -50,6 +50,105 @@ CODEGEN_VERSION = "6"
 # smoothly there; on a resolved interface |grad phi| = 4 phi (1 - phi) / W > 1e-5 wherever phi (1 - phi) > W 1e-5 / 4.
 GRAD_EPS = 1.0e-5
 
+# Storage of the populations f and g (issue #10): ``float32`` (default) or float16 with all arithmetic in float32
+# (loads widened, stores rounded to nearest). ``float16`` stores the population normalised by its weight:
+#   f:  s_q = f_q / w_q      (the velocity-pressure f is already a deviation from rest: f^eq(p = 0, u = 0) = 0)
+#   g:  s_q = g_q / w_q      (~ phi: bulk water 1 and dry air 0 exact, 11 bits relative precision on the air tails)
+# and writes g_0 last, carrying the rounding residual of the other g_q, as a pair of float16 (high part in slot 0,
+# the rest in an extra slot Q_g), so sum_q g_q, the water volume, is kept to float32 round-off. Measured on a 24^3
+# droplet (R = 6, W = 4, D3Q7; 2-core CPU, Warp cpu), relative volume change: without residual and pair, the
+# centred encoding g_q / w_q - 1/2 drifted 2.4e-3 in 100 steps (air-side phi < 1.2e-4 rounds to 0 or 2.4e-4), the
+# others ~3e-5; with the residual but g_0 a single float16, 8e-4 after 3,000 steps (the rounding of g_0 is biased in
+# a near-stationary state); with both, below 1.2e-7 after 3,000 steps for every encoding (float32: 4.7e-7).
+# ``float16-plain`` (f_q, g_q as they are) and ``float16-centred`` are kept for bench/lbm_float16.py.
+# w_q = w_opp(q), so a slot may hold the population of the opposite direction (AA pattern, bounce-back) and
+# aa_to_natural swaps raw values. The float32 source is the exact text of the float32-only generator.
+# The low half of g_0 is stored scaled by 2^12: the residual x0 - float16(x0) is at most 2^-11 |x0|, so it stays
+# out of float16's subnormal range (below 6.1e-5) down to |x0| ~ 1e-8; unscaled, the air tails (phi ~ 1e-5) lost
+# the low half to subnormal rounding and the water volume drifted (1.9e-6 in 400 steps on the bridge of
+# tests/test_lbm_float16.py, a steady loss; 1.5e-9 with the scale, float32 1e-8).
+LO_SCALE = 4096.0
+STORAGES = ("float32", "float16", "float16-plain", "float16-centred")
+STORAGE_BYTES = {"float32": 4, "float16": 2, "float16-plain": 2, "float16-centred": 2}
+
+
+class _Store:
+    """Load/store expressions of the populations for one storage (see :data:`STORAGES`)."""
+
+    def __init__(self, storage: str = "float32"):
+        if storage not in STORAGES:
+            from rev2dike.errors import InputError
+
+            raise InputError("lbm.storage", storage, "one of " + ", ".join(STORAGES))
+        self.storage = storage
+        self.dtype = "wp.float32" if storage == "float32" else "wp.float16"
+
+    @staticmethod
+    def _kind(arr: str) -> str:
+        return "g" if arr.startswith("g") else "f"
+
+    def _shift(self, arr: str) -> float:
+        return 0.5 if self.storage == "float16-centred" and self._kind(arr) == "g" else 0.0
+
+    def slots(self, arr: str, L: Lattice) -> int:
+        """Slots of the stored array: Q, plus one for the low half of g_0 with float16 storage."""
+        return L.Q + (1 if self.half and self._kind(arr) == "g" else 0)
+
+    def _pair(self, arr: str, q: int) -> bool:
+        return self.half and q == 0 and self._kind(arr) == "g"
+
+    def load(self, arr: str, L: Lattice, q: int, ref: str) -> str:
+        """float32 value of population q (of lattice L) stored at the element expression ``ref`` of ``arr``."""
+        if self.storage == "float32":
+            return ref
+        if self._pair(arr, q):  # g_0: high + low float16 (slots 0 and Q)
+            lo = ref.replace("[0,", f"[{L.Q},", 1)
+            sh = self._shift(arr)
+            tail = "" if sh == 0.0 else f" + {_lit(sh)}"
+            x = f"(wp.float32({ref}) + wp.float32({lo}) * {_lit(1.0 / LO_SCALE)}{tail})"
+            return x if self.storage == "float16-plain" else f"{x} * {_lit(L.w[q])}"
+        if self.storage == "float16-plain":
+            return f"wp.float32({ref})"
+        sh = self._shift(arr)
+        inner = f"wp.float32({ref})" if sh == 0.0 else f"(wp.float32({ref}) + {_lit(sh)})"
+        return f"{inner} * {_lit(L.w[q])}"
+
+    @property
+    def half(self) -> bool:
+        return self.storage != "float32"
+
+    def roundtrip(self, arr: str, L: Lattice, q: int, var: str) -> str:
+        """The float32 value a load will see after storing ``var``."""
+        return self.load(arr, L, q, self.store(arr, L, q, var))
+
+    def store_lines(self, arr: str, L: Lattice, q: int, ref: str, expr: str, ind: str) -> list[str]:
+        """Statements storing the float32 population ``expr`` of direction q at the element ``ref`` of ``arr``."""
+        if not self._pair(arr, q):
+            return [f"{ind}{ref} = {self.store(arr, L, q, expr)}"]
+        lo = ref.replace("[0,", f"[{L.Q},", 1)
+        sh = self._shift(arr)
+        x = f"({expr})" if self.storage == "float16-plain" else f"({expr}) * {_lit(1.0 / L.w[q])}"
+        x += "" if sh == 0.0 else f" - {_lit(sh)}"
+        return [f"{ind}x0 = {x}", f"{ind}h0 = wp.float16(x0)", f"{ind}{ref} = h0",
+                f"{ind}{lo} = wp.float16((x0 - wp.float32(h0)) * {_lit(LO_SCALE)})"]
+
+    def store(self, arr: str, L: Lattice, q: int, expr: str) -> str:
+        """The value to write for the float32 population ``expr`` of direction q (not g_0 with float16)."""
+        if self.storage == "float32":
+            return expr
+        if self.storage == "float16-plain":
+            return f"wp.float16({expr})"
+        sh = self._shift(arr)
+        tail = "" if sh == 0.0 else f" - {_lit(sh)}"
+        return f"wp.float16(({expr}) * {_lit(1.0 / L.w[q])}{tail})"
+
+
+_F32 = _Store("float32")
+
+
+def _storage_tag(storage: str) -> str:
+    return "" if storage == "float32" else f", populations stored as {storage}"
+
 
 def _lit(x) -> str:
     """A float literal for the generated source."""
@@ -93,14 +192,14 @@ def _dot_c(c, vec: str) -> str:
     return s[2:] if s.startswith("+ ") else "-" + s[2:]
 
 
-def _pull_lines(L: Lattice, arr: str, name: str, ind: str) -> list[str]:
+def _pull_lines(L: Lattice, arr: str, name: str, ind: str, st: _Store = _F32) -> list[str]:
     """g_q = arr[q, x - c_q] or, when x - c_q is solid, arr[opp(q), x] (half-way bounce-back, Eq. 2.33)."""
-    lines = [f"{ind}{name}0 = {arr}[0, i, j, k]"]
+    lines = [f"{ind}{name}0 = {st.load(arr, L, 0, f'{arr}[0, i, j, k]')}"]
     for q in range(1, L.Q):
         si, sj, sk = _nb(L.c[q], -1)
-        lines.append(f"{ind}{name}{q} = {arr}[{q}, {si}, {sj}, {sk}]")
+        lines.append(f"{ind}{name}{q} = {st.load(arr, L, q, f'{arr}[{q}, {si}, {sj}, {sk}]')}")
         lines.append(f"{ind}if solid[{si}, {sj}, {sk}] >= 0:")
-        lines.append(f"{ind}    {name}{q} = {arr}[{L.opp[q]}, i, j, k]")
+        lines.append(f"{ind}    {name}{q} = {st.load(arr, L, q, f'{arr}[{L.opp[q]}, i, j, k]')}")
     return lines
 
 
@@ -136,33 +235,37 @@ def _mask_lines(ind: str) -> list[str]:
     return lines
 
 
-def _pull_mask_lines(L: Lattice, arr: str, name: str, ind: str) -> list[str]:
+def _pull_mask_lines(L: Lattice, arr: str, name: str, ind: str, st: _Store = _F32) -> list[str]:
     """The pull of :func:`_pull_lines` with the solid test read from the mask ``sm``."""
-    lines = [f"{ind}{name}0 = {arr}[0, i, j, k]"]
+    lines = [f"{ind}{name}0 = {st.load(arr, L, 0, f'{arr}[0, i, j, k]')}"]
     for q in range(1, L.Q):
         si, sj, sk = _nb(L.c[q], -1)
-        lines.append(f"{ind}{name}{q} = {arr}[{q}, {si}, {sj}, {sk}]")
+        lines.append(f"{ind}{name}{q} = {st.load(arr, L, q, f'{arr}[{q}, {si}, {sj}, {sk}]')}")
         lines.append(f"{ind}if (sm & {1 << q}) != 0:")
-        lines.append(f"{ind}    {name}{q} = {arr}[{L.opp[q]}, i, j, k]")
+        lines.append(f"{ind}    {name}{q} = {st.load(arr, L, q, f'{arr}[{L.opp[q]}, i, j, k]')}")
     return lines
 
 
-def _local_lines(L: Lattice, arr: str, name: str, ind: str) -> list[str]:
+def _local_lines(L: Lattice, arr: str, name: str, ind: str, st: _Store = _F32) -> list[str]:
     """AA phase B: g_q(x) = arr[opp(q), x] (the population was streamed into the opposite slot of x by phase A)."""
-    return [f"{ind}{name}0 = {arr}[0, i, j, k]"] + [f"{ind}{name}{q} = {arr}[{L.opp[q]}, i, j, k]"
-                                                   for q in range(1, L.Q)]
+    return [f"{ind}{name}0 = {st.load(arr, L, 0, f'{arr}[0, i, j, k]')}"] + [
+        f"{ind}{name}{q} = {st.load(arr, L, q, f'{arr}[{L.opp[q]}, i, j, k]')}" for q in range(1, L.Q)]
 
 
-def _store_lines(L: Lattice, arr: str, q: int, expr: str, mode: str, ind: str, comment: str = "") -> list[str]:
+def _store_lines(L: Lattice, arr: str, q: int, expr: str, mode: str, ind: str, comment: str = "",
+                 st: _Store = _F32) -> list[str]:
     """Store the post-collision population q of node x.
 
     ``ref``: ``arr[q, x]`` (the reference's second buffer). ``A`` (AA pattern, pull phase, in place): into the
     opposite slot of the destination node, ``arr[opp(q), x + c_q]``, or, when x + c_q is solid (the population
     bounces back), into ``arr[q, x]``: exactly the locations this node read, so the update is race free.
-    ``B`` (local phase): ``arr[q, x]``, the natural post-collision layout.
+    ``B`` (local phase): ``arr[q, x]``, the natural post-collision layout. ``st``: the storage encoding.
     """
     if mode == "ref" or mode == "B" or q == 0:
-        return [f"{ind}{arr}[{q}, i, j, k] = {expr}{comment}"]
+        out = st.store_lines(arr, L, q, f"{arr}[{q}, i, j, k]", expr, ind)
+        out[-1] += comment
+        return out
+    expr = st.store(arr, L, q, expr)
     ni, nj, nk = _nb(L.c[q], +1)
     # one store to a selected address (no branch): fewer registers than two guarded stores (sm_90: hydro_a D3Q7
     # 168 -> 142)
@@ -171,7 +274,8 @@ def _store_lines(L: Lattice, arr: str, q: int, expr: str, mode: str, ind: str, c
             f"wp.where(bs, k, {nk})] = {expr}"]
 
 
-def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str) -> list[str]:
+def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str,
+                st: _Store = _F32) -> list[str]:
     """Lines of the fused hydro + phase collision kernel body (from ``wp.tid()``), for ``mode`` ref | A | B."""
     Lf = D3Q19
     cs2f, cs2g = Lf.cs2, Lg.cs2
@@ -212,12 +316,12 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
     a("    F_y = mu_c * gp_y + rho * grav[1]")
     a("    F_z = mu_c * gp_z + rho * grav[2]")
     if mode == "B":
-        S.extend(_local_lines(Lf, fin, "f", "    "))
+        S.extend(_local_lines(Lf, fin, "f", "    ", st))
     elif mode == "A":
         S.extend(_mask_lines("    "))
-        S.extend(_pull_mask_lines(Lf, fin, "f", "    "))
+        S.extend(_pull_mask_lines(Lf, fin, "f", "    ", st))
     else:
-        S.extend(_pull_lines(Lf, fin, "f", "    "))
+        S.extend(_pull_lines(Lf, fin, "f", "    ", st))
     a(f"    inv_rho = 1.0 / rho")
     for comp, ax in enumerate("xyz"):
         a(f"    u_{ax} = ({_weighted(Lf, 'f', comp)} + 0.5 * F_{ax}) * inv_rho")
@@ -240,7 +344,8 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
         c, wq = Lf.c[q], Lf.w[q]
         if q == 0:
             a(f"    feq = p_cs * {_lit(wq - 1)} + rho * {_lit(wq)} * (0.0 - uu_t)")
-            S.extend(_store_lines(Lf, fout, 0, "f0 - omega * (f0 - feq)", mode, "    ", "  # F_0 = 0: c_0 = 0"))
+            S.extend(_store_lines(Lf, fout, 0, "f0 - omega * (f0 - feq)", mode, "    ", "  # F_0 = 0: c_0 = 0",
+                                  st=st))
             continue
         cu = _dot_c(c, "u_")
         cF = _dot_c(c, "F_")
@@ -248,18 +353,18 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
         a(f"    cu = {cu}")
         a(f"    feq = p_cs * {_lit(wq)} + rho * {_lit(wq)} * (cu * {_lit(1 / cs2f)} + cu * cu * {_lit(1 / (2 * cs2f * cs2f))} - uu_t)")
         a(f"    Fq = fpref * {_lit(wq / cs2f)} * ({cF} + cu * ({cg}))")
-        S.extend(_store_lines(Lf, fout, q, f"f{q} - omega * (f{q} - feq) + Fq", mode, "    "))
+        S.extend(_store_lines(Lf, fout, q, f"f{q} - omega * (f{q} - feq) + Fq", mode, "    ", st=st))
     a("    p_out[i, j, k] = p")
     if mode == "ref":  # the AA kernels do not store u and rho: recomputed on demand (kernel ``moments``)
         a("    u_out[i, j, k] = wp.vec3(u_x, u_y, u_z)")
         a("    rho_out[i, j, k] = rho")
     # ---- phase-field collision at the same node
     if mode == "B":
-        S.extend(_local_lines(Lg, gin, "g", "    "))
+        S.extend(_local_lines(Lg, gin, "g", "    ", st))
     elif mode == "A":
-        S.extend(_pull_mask_lines(Lg, gin, "g", "    "))
+        S.extend(_pull_mask_lines(Lg, gin, "g", "    ", st))
     else:
-        S.extend(_pull_lines(Lg, gin, "g", "    "))
+        S.extend(_pull_lines(Lg, gin, "g", "    ", st))
     a("    gn = wp.sqrt(gp_x * gp_x + gp_y * gp_y + gp_z * gp_z)")
     a(f"    lam = 4.0 * ph0 * (1.0 - ph0) * inv_W / wp.max(gn, {_lit(GRAD_EPS)})")
     a("    po = phiu[i, j, k]")
@@ -272,31 +377,40 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
     # g^eq_0 closes the sum exactly (phi - sum of the others): the float32 weights 1/18, 1/36, 1/3 do not add up
     # to 1 in float32, and relaxing towards an equilibrium of sum phi (1 + 1e-8) drifts the water volume
     # (measured 2.5e-6 in 120 steps on D3Q19 before this).
-    if mode == "ref":
+    # float16 storage: g_0 last (every mode), plus the rounding residual of the others (``gres``)
+    late0 = mode != "ref" or st.half
+    if not late0:
         for q in range(1, Lg.Q):
             c, wq = Lg.c[q], Lg.w[q]
             cu = _dot_c(c, "u_")
             a(f"    geq{q} = {_lit(wq)} * ph0 * (1.0 + ({cu}) * {_lit(1 / cs2g)})")
         a("    geq0 = ph0 - (" + " + ".join(f"geq{q}" for q in range(1, Lg.Q)) + ")")
-        S.extend(_store_lines(Lg, gout, 0, "g0 - og * (g0 - geq0)", mode, "    "))
+        S.extend(_store_lines(Lg, gout, 0, "g0 - og * (g0 - geq0)", mode, "    ", st=st))
     for q in range(1, Lg.Q):
         c, wq = Lg.c[q], Lg.w[q]
         cR = _dot_c(c, "R_")
-        if mode != "ref":  # AA: each g_q stored as soon as computed, the sum for geq0 accumulated in the same order
+        if late0:  # AA: each g_q stored as soon as computed, the sum for geq0 accumulated in the same order
             cu = _dot_c(c, "u_")
             a(f"    geq{q} = {_lit(wq)} * ph0 * (1.0 + ({cu}) * {_lit(1 / cs2g)})")
             a(f"    sgeq = geq{q}" if q == 1 else f"    sgeq = sgeq + geq{q}")
-        S.extend(_store_lines(Lg, gout, q, f"g{q} - og * (g{q} - geq{q}) + gpref * {_lit(wq / cs2g)} * ({cR})",
-                              mode, "    "))
-    if mode != "ref":
+        expr = f"g{q} - og * (g{q} - geq{q}) + gpref * {_lit(wq / cs2g)} * ({cR})"
+        if st.half:
+            a(f"    gs = {expr}")
+            expr = "gs"
+        S.extend(_store_lines(Lg, gout, q, expr, mode, "    ", st=st))
+        if st.half:
+            r = f"(gs - {st.roundtrip('g', Lg, q, 'gs')})"
+            a(f"    gres = {r}" if q == 1 else f"    gres = gres + {r}")
+    if late0:
         a("    geq0 = ph0 - sgeq")
-        S.extend(_store_lines(Lg, gout, 0, "g0 - og * (g0 - geq0)", mode, "    "))
+        S.extend(_store_lines(Lg, gout, 0, "g0 - og * (g0 - geq0)" + (" + gres" if st.half else ""), mode, "    ",
+                              st=st))
     return S
 
 
-def _phase_stream_lines(Lg: Lattice, name: str, local: bool) -> list[str]:
+def _phase_stream_lines(Lg: Lattice, name: str, local: bool, st: _Store = _F32) -> list[str]:
     S = ["@wp.kernel",
-         f"def {name}(g_in: wp.array4d(dtype=wp.float32), solid: wp.array3d(dtype=wp.int32),",
+         f"def {name}(g_in: wp.array4d(dtype={st.dtype}), solid: wp.array3d(dtype=wp.int32),",
          "                 phi: wp.array3d(dtype=wp.float32)):"]
     if local:
         S.append('    """AA phase B: phi(x, t+1) = sum of the populations stored at x (Eq. 3.27)."""')
@@ -304,10 +418,10 @@ def _phase_stream_lines(Lg: Lattice, name: str, local: bool) -> list[str]:
         S.append('    """phi(x, t+1) = sum_i g_i(x - c_i, t) on fluid nodes, bounce-back from solid ones (Eqs. 3.25, 3.27)."""')
     S += ["    i, j, k = wp.tid()", "    if solid[i, j, k] >= 0:", "        return"]
     if local:
-        S.extend(_local_lines(Lg, "g_in", "g", "    "))
+        S.extend(_local_lines(Lg, "g_in", "g", "    ", st))
     else:
         S.extend(_wrap_lines("    "))
-        S.extend(_pull_lines(Lg, "g_in", "g", "    "))
+        S.extend(_pull_lines(Lg, "g_in", "g", "    ", st))
     S.append("    phi[i, j, k] = " + " + ".join(f"g{q}" for q in range(Lg.Q)))
     S.append("")
     return S
@@ -317,34 +431,38 @@ _HYDRO_PARAMS = ("               rho_l: float, rho_g: float, nu_l: float, nu_g: 
                  "               beta: float, kappa: float, inv_W: float, tau_g: float, grav: wp.vec3):")
 
 
-def gen_source(phase: str) -> str:
-    """The Python/Warp source text of the kernels for phase lattice ``phase`` (D3Q7 or D3Q19)."""
+def gen_source(phase: str, storage: str = "float32") -> str:
+    """The Python/Warp source text of the kernels for phase lattice ``phase`` (D3Q7 or D3Q19) with the populations
+    stored as ``storage`` (:data:`STORAGES`; arithmetic in float32 for every storage)."""
+    st = _Store(storage)
+    dt = st.dtype
     Lg = LATTICES[phase]
     Lf = D3Q19
     cs2f, cs2g = Lf.cs2, Lg.cs2
     S: list[str] = []
     a = S.append
-    a(f'"""Generated by rev_sim.lbm.codegen (version {CODEGEN_VERSION}) for phase lattice {phase}. Do not edit."""')
+    a(f'"""Generated by rev_sim.lbm.codegen (version {CODEGEN_VERSION}) for phase lattice {phase}'
+      f'{_storage_tag(storage)}. Do not edit."""')
     a("import warp as wp")
     a("")
     a('wp.set_module_options({"enable_backward": False})')
     a("")
     # ---------------------------------------------------------------- phase_stream
-    S.extend(_phase_stream_lines(Lg, "phase_stream", local=False))
+    S.extend(_phase_stream_lines(Lg, "phase_stream", local=False, st=st))
     # ---------------------------------------------------------------- hydro_step
     a("@wp.kernel")
-    a("def hydro_step(f_in: wp.array4d(dtype=wp.float32), f_out: wp.array4d(dtype=wp.float32),")
-    a("               g_in: wp.array4d(dtype=wp.float32), g_out: wp.array4d(dtype=wp.float32),")
+    a(f"def hydro_step(f_in: wp.array4d(dtype={dt}), f_out: wp.array4d(dtype={dt}),")
+    a(f"               g_in: wp.array4d(dtype={dt}), g_out: wp.array4d(dtype={dt}),")
     a("               phi: wp.array3d(dtype=wp.float32), solid: wp.array3d(dtype=wp.int32),")
     a("               p_out: wp.array3d(dtype=wp.float32), u_out: wp.array3d(dtype=wp.vec3),")
     a("               rho_out: wp.array3d(dtype=wp.float32), phiu: wp.array3d(dtype=wp.vec3),")
     a(_HYDRO_PARAMS)
     a('    """Fused stream-collide of f (velocity-pressure, Eqs. 3.64-3.70) and collision of g (Eqs. 3.25-3.31)."""')
-    S.extend(_hydro_body(Lg, "ref", "f_in", "f_out", "g_in", "g_out"))
+    S.extend(_hydro_body(Lg, "ref", "f_in", "f_out", "g_in", "g_out", st))
     a("")
     # ---------------------------------------------------------------- init_populations
     a("@wp.kernel")
-    a("def init_populations(f: wp.array4d(dtype=wp.float32), g: wp.array4d(dtype=wp.float32),")
+    a(f"def init_populations(f: wp.array4d(dtype={dt}), g: wp.array4d(dtype={dt}),")
     a("                     phi: wp.array3d(dtype=wp.float32), p: wp.array3d(dtype=wp.float32),")
     a("                     u: wp.array3d(dtype=wp.vec3), phiu: wp.array3d(dtype=wp.vec3),")
     a("                     rho_l: float, rho_g: float):")
@@ -364,18 +482,61 @@ def gen_source(phase: str) -> str:
         cu = _dot_c(c, "u_")
         extra = f" + p_cs * {_lit(-1)}" if q == 0 else ""
         a(f"    cu = {cu}")
-        a(f"    f[{q}, i, j, k] = p_cs * {_lit(wq)}{extra} + rho * {_lit(wq)} * (cu * {_lit(1 / cs2f)} + cu * cu * {_lit(1 / (2 * cs2f * cs2f))} - uu_t)")
+        fe = (f"p_cs * {_lit(wq)}{extra} + rho * {_lit(wq)} * (cu * {_lit(1 / cs2f)} + cu * cu * "
+              f"{_lit(1 / (2 * cs2f * cs2f))} - uu_t)")
+        a(f"    f[{q}, i, j, k] = {st.store('f', Lf, q, fe)}")
     for q in range(1, Lg.Q):
         c, wq = Lg.c[q], Lg.w[q]
         cu = _dot_c(c, "u_")
         a(f"    geq{q} = {_lit(wq)} * ph0 * (1.0 + ({cu}) * {_lit(1 / cs2g)})")
-        a(f"    g[{q}, i, j, k] = geq{q}")
-    a("    g[0, i, j, k] = ph0 - (" + " + ".join(f"geq{q}" for q in range(1, Lg.Q)) + ")")
+        a(f"    g[{q}, i, j, k] = {st.store('g', Lg, q, f'geq{q}')}")
+        if st.half:
+            r = f"(geq{q} - {st.roundtrip('g', Lg, q, f'geq{q}')})"
+            a(f"    gres = {r}" if q == 1 else f"    gres = gres + {r}")
+    g0 = "ph0 - (" + " + ".join(f"geq{q}" for q in range(1, Lg.Q)) + ")" + (" + gres" if st.half else "")
+    S.extend(st.store_lines("g", Lg, 0, "g[0, i, j, k]", g0, "    "))
     a("")
+    if storage != "float32":  # the refill copy of rev_sim.lbm.kernels.init_nodes_eq, for the stored dtype
+        a("@wp.kernel")
+        a("def init_nodes_eq(mask: wp.array3d(dtype=wp.int32), old_solid: wp.array3d(dtype=wp.int32),")
+        a(f"                  f_all: wp.array4d(dtype={dt}), g_all: wp.array4d(dtype={dt}),")
+        a(f"                  f_new: wp.array4d(dtype={dt}), g_new: wp.array4d(dtype={dt})):")
+        a('    """Copy equilibrium populations (f_new, g_new, stored encoding) into the refilled nodes only."""')
+        a("    i, j, k = wp.tid()")
+        a("    if old_solid[i, j, k] < 0 or mask[i, j, k] >= 0:")
+        a("        return")
+        for q in range(Lf.Q):
+            a(f"    f_all[{q}, i, j, k] = f_new[{q}, i, j, k]")
+        for q in range(st.slots("g", Lg)):
+            a(f"    g_all[{q}, i, j, k] = g_new[{q}, i, j, k]")
+        a("")
+        # float32 views of the populations (decoded) and back (encoded): for code that edits them in float32
+        for arr, L in (("f", Lf), ("g", Lg)):
+            for name, src_t, dst_t, dec in ((f"decode_{arr}", dt, "wp.float32", True),
+                                            (f"encode_{arr}", "wp.float32", dt, False)):
+                a("@wp.kernel")
+                a(f"def {name}({arr}_src: wp.array4d(dtype={src_t}), {arr}_dst: wp.array4d(dtype={dst_t})):")
+                a(f'    """{"Stored -> float32" if dec else "float32 -> stored"} populations {arr} '
+                  f'(storage {storage})."""')
+                a("    i, j, k = wp.tid()")
+                comp = arr == "g" and not dec  # g_0 last, with the rounding residual of the others (water volume)
+                for q in (list(range(1, L.Q)) + [0]) if comp else range(L.Q):
+                    ref = f"{arr}_src[{q}, i, j, k]"
+                    if dec:
+                        a(f"    {arr}_dst[{q}, i, j, k] = {st.load(arr, L, q, ref)}")
+                    elif comp and q:
+                        a(f"    gs = {ref}")
+                        a(f"    {arr}_dst[{q}, i, j, k] = {st.store(arr, L, q, 'gs')}")
+                        r = f"(gs - {st.roundtrip(arr, L, q, 'gs')})"
+                        a(f"    gres = {r}" if q == 1 else f"    gres = gres + {r}")
+                    else:
+                        S.extend(st.store_lines(arr, L, q, f"{arr}_dst[{q}, i, j, k]",
+                                                ref + (" + gres" if comp else ""), "    "))
+                a("")
     return "\n".join(S) + "\n"
 
 
-def gen_source_aa(phase: str, max_registers: int | None = None) -> str:
+def gen_source_aa(phase: str, max_registers: int | None = None, storage: str = "float32") -> str:
     """Source of the in-place (AA pattern) kernels: one copy of f and g, no per-step u and rho stores.
 
     Two phases make one pair of time steps and leave the natural post-collision layout of the reference path
@@ -399,31 +560,33 @@ def gen_source_aa(phase: str, max_registers: int | None = None) -> str:
     ``REV2DIKE_LBM_BLOCK`` in the solver) is measured on the GPU (``REV2DIKE_LBM_MAXREG``,
     ``bench/gpu_session.sh lbm-regs``).
     """
+    st = _Store(storage)
+    dt = st.dtype
     Lg = LATTICES[phase]
     Lf = D3Q19
     S: list[str] = []
     a = S.append
-    a(f'"""Generated by rev_sim.lbm.codegen (version {CODEGEN_VERSION}, AA pattern) for phase lattice {phase}. '
-      f'Do not edit."""')
+    a(f'"""Generated by rev_sim.lbm.codegen (version {CODEGEN_VERSION}, AA pattern) for phase lattice {phase}'
+      f'{_storage_tag(storage)}. Do not edit."""')
     a("import warp as wp")
     a("")
     a('wp.set_module_options({"enable_backward": False})')
     a("")
-    S.extend(_phase_stream_lines(Lg, "phase_stream", local=False))
-    S.extend(_phase_stream_lines(Lg, "phase_stream_b", local=True))
+    S.extend(_phase_stream_lines(Lg, "phase_stream", local=False, st=st))
+    S.extend(_phase_stream_lines(Lg, "phase_stream_b", local=True, st=st))
     for name, mode in (("hydro_a", "A"), ("hydro_b", "B")):
         a("@wp.kernel" if not max_registers else f"@wp.kernel(cuda_max_registers={int(max_registers)})")
-        a(f"def {name}(f: wp.array4d(dtype=wp.float32), g: wp.array4d(dtype=wp.float32),")
+        a(f"def {name}(f: wp.array4d(dtype={dt}), g: wp.array4d(dtype={dt}),")
         a("               phi: wp.array3d(dtype=wp.float32), solid: wp.array3d(dtype=wp.int32),")
         a("               p_out: wp.array3d(dtype=wp.float32), phiu: wp.array3d(dtype=wp.vec3),")
         a(_HYDRO_PARAMS)
         a(f'    """AA phase {mode}: fused stream-collide of f (Eqs. 3.64-3.70) and collision of g (Eqs. 3.25-3.31), '
           f'in place."""')
-        S.extend(_hydro_body(Lg, mode, "f", "f", "g", "g"))
+        S.extend(_hydro_body(Lg, mode, "f", "f", "g", "g", st))
         a("")
     # ---------------------------------------------------------------- aa_to_natural
     a("@wp.kernel")
-    a("def aa_to_natural(f: wp.array4d(dtype=wp.float32), g: wp.array4d(dtype=wp.float32),")
+    a(f"def aa_to_natural(f: wp.array4d(dtype={dt}), g: wp.array4d(dtype={dt}),")
     a("                  solid: wp.array3d(dtype=wp.int32)):")
     a('    """After phase A: swap f[q, x] <-> f[opp(q), x + c_q] (fluid pairs, one q of each +/- pair)."""')
     a("    i, j, k = wp.tid()")
@@ -445,21 +608,21 @@ def gen_source_aa(phase: str, max_registers: int | None = None) -> str:
     body = _hydro_body(Lg, "ref", "f", "f", "g", "g")
     stop = next(n for n, line in enumerate(body) if line.startswith("    F_z = "))
     a("@wp.kernel")
-    a("def moments(f: wp.array4d(dtype=wp.float32), phi: wp.array3d(dtype=wp.float32),")
+    a(f"def moments(f: wp.array4d(dtype={dt}), phi: wp.array3d(dtype=wp.float32),")
     a("            solid: wp.array3d(dtype=wp.int32), u_out: wp.array3d(dtype=wp.vec3),")
     a("            rho_out: wp.array3d(dtype=wp.float32), rho_l: float, rho_g: float, beta: float, kappa: float,")
     a("            grav: wp.vec3):")
     a('    """u = (sum_i c_i f*_i - F/2) / rho (Eq. 3.67 from post-collision populations) and rho on fluid nodes."""')
     S.extend(body[:stop + 1])
     for q in range(Lf.Q):
-        a(f"    f{q} = f[{q}, i, j, k]")
+        a(f"    f{q} = {st.load('f', Lf, q, f'f[{q}, i, j, k]')}")
     a("    inv_rho = 1.0 / rho")
     for comp, ax in enumerate("xyz"):
         a(f"    u_{ax} = ({_weighted(Lf, 'f', comp)} - 0.5 * F_{ax}) * inv_rho")
     a("    u_out[i, j, k] = wp.vec3(u_x, u_y, u_z)")
     a("    rho_out[i, j, k] = rho")
     a("")
-    ref = gen_source(phase)
+    ref = gen_source(phase, storage)
     a(ref[ref.index("@wp.kernel\ndef init_populations"):])
     return "\n".join(S)
 
@@ -467,7 +630,8 @@ def gen_source_aa(phase: str, max_registers: int | None = None) -> str:
 KERNELS = ("aa", "reference")
 
 
-def traffic(phase: str, kernel: str = "reference") -> dict[str, list[tuple[str, int, str]]]:
+def traffic(phase: str, kernel: str = "reference",
+            storage: str = "float32") -> dict[str, list[tuple[str, int, str]]]:
     """Bytes each kernel loads/stores per fluid node per step, counted from what the generated source emits.
 
     Every distinct array element touched once per node (neighbour loads of phi and solid are served by cache
@@ -475,24 +639,27 @@ def traffic(phase: str, kernel: str = "reference") -> dict[str, list[tuple[str, 
     ``kernel="aa"``: the AA pair (phase A, phase B) averaged per step: same population traffic (each population
     read and written once, in place), no u and rho stores; ``aa_to_natural`` (after an odd step count) and
     ``moments`` (u and rho at the end of each step(n) call) are per call, not per step, and not counted.
+    ``storage``: bytes per population (:data:`STORAGE_BYTES`: 4 for float32, 2 for float16).
     """
     Qg, Qf = LATTICES[phase].Q, D3Q19.Q
+    Qg = _Store(storage).slots("g", LATTICES[phase])
+    b = STORAGE_BYTES[storage]
     if kernel == "aa":
         return {
-            "phase_stream": [("g", 4 * Qg, "r"), ("solid", 4, "r"), ("phi", 4, "w")],
-            "hydro": [("f", 4 * Qf, "r"), ("f", 4 * Qf, "w"), ("g", 4 * Qg, "r"), ("g", 4 * Qg, "w"),
+            "phase_stream": [("g", b * Qg, "r"), ("solid", 4, "r"), ("phi", 4, "w")],
+            "hydro": [("f", b * Qf, "r"), ("f", b * Qf, "w"), ("g", b * Qg, "r"), ("g", b * Qg, "w"),
                       ("phi", 4, "r"), ("solid", 4, "r"), ("p", 4, "w"), ("phiu", 12, "r"), ("phiu", 12, "w")],
         }
     return {
-        "phase_stream": [("g_in", 4 * Qg, "r"), ("solid", 4, "r"), ("phi", 4, "w")],
-        "hydro_step": [("f_in", 4 * Qf, "r"), ("f_out", 4 * Qf, "w"), ("g_in", 4 * Qg, "r"), ("g_out", 4 * Qg, "w"),
+        "phase_stream": [("g_in", b * Qg, "r"), ("solid", 4, "r"), ("phi", 4, "w")],
+        "hydro_step": [("f_in", b * Qf, "r"), ("f_out", b * Qf, "w"), ("g_in", b * Qg, "r"), ("g_out", b * Qg, "w"),
                        ("phi", 4, "r"), ("solid", 4, "r"), ("p", 4, "w"), ("u", 12, "w"), ("rho", 4, "w"),
                        ("phiu", 12, "r"), ("phiu", 12, "w")],
     }
 
 
-def bytes_per_node(phase: str, kernel: str = "reference") -> int:
-    return sum(b for lst in traffic(phase, kernel).values() for _, b, _ in lst)
+def bytes_per_node(phase: str, kernel: str = "reference", storage: str = "float32") -> int:
+    return sum(b for lst in traffic(phase, kernel, storage).values() for _, b, _ in lst)
 
 
 _CACHE: dict[tuple, object] = {}
@@ -525,25 +692,29 @@ def max_registers(phase: str | None = None) -> int | None:
     return int(v)
 
 
-def generated_source(phase: str, kernel: str = "reference") -> str:
-    return gen_source_aa(phase, max_registers(phase)) if kernel == "aa" else gen_source(phase)
+def generated_source(phase: str, kernel: str = "reference", storage: str = "float32") -> str:
+    return (gen_source_aa(phase, max_registers(phase), storage) if kernel == "aa"
+            else gen_source(phase, storage))
 
 
-def kernels(phase: str, kernel: str = "reference"):
-    """The imported module of generated kernels for ``phase`` and ``kernel`` (``reference`` or ``aa``), written
-    once to the cache, keyed by its hash."""
+def kernels(phase: str, kernel: str = "reference", storage: str = "float32"):
+    """The imported module of generated kernels for ``phase``, ``kernel`` (``reference`` or ``aa``) and population
+    ``storage`` (:data:`STORAGES`), written once to the cache, keyed by its hash."""
     from rev2dike.errors import InputError
 
     if phase not in LATTICES:
         raise InputError("lbm.phase_lattice", phase, "one of " + ", ".join(LATTICES))
     if kernel not in KERNELS:
         raise InputError("lbm.kernel", kernel, "one of " + ", ".join(KERNELS))
-    key = (phase, kernel, max_registers(phase) if kernel == "aa" else None)
+    if storage not in STORAGES:
+        raise InputError("lbm.storage", storage, "one of " + ", ".join(STORAGES))
+    key = (phase, kernel, max_registers(phase) if kernel == "aa" else None, storage)
     if key in _CACHE:
         return _CACHE[key]
-    src = generated_source(phase, kernel)
+    src = generated_source(phase, kernel, storage)
     h = hashlib.sha1(src.encode()).hexdigest()[:12]
-    tag = "" if kernel == "reference" else f"{kernel}_"
+    tag = ("" if kernel == "reference" else f"{kernel}_") + ("" if storage == "float32" else
+                                                              storage.replace("-", "_") + "_")
     name = f"rev2dike_lbm_{tag}{phase.lower()}_{h}"
     path = cache_dir() / f"{name}.py"
     if not path.exists() or path.read_text() != src:

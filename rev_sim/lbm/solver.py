@@ -83,8 +83,19 @@ class PhaseFieldLBM:
             (``tests/test_lbm_fast_aa.py``); see :mod:`rev_sim.lbm.codegen`. The lattice must fit the device:
             :func:`rev_sim.lbm.memory.check_fits` refuses it before any allocation.
 
+    Population storage: ``params.storage`` (:class:`rev_sim.units.LatticeParams`, scene key ``lbm.storage``):
+    ``"float32"`` (default) or ``"float16"``: ``f`` and ``g`` are ``wp.float16`` arrays holding the encoded
+    populations (``f_q / w_q``, ``g_q / w_q``; ``g`` has Q_g + 1 slots: g_0 is a high + low pair, so the water
+    volume is kept; :mod:`rev_sim.lbm.codegen`), every kernel widens them to float32 on load and rounds on store;
+    the same generated kernels, about half the population memory and traffic.
+    Code that edits ``f``/``g`` with float32 kernels runs inside :meth:`populations_float32`
+    (``set_solids(conserve_water=True)`` does). ``REV2DIKE_LBM_STORAGE`` sets the storage of solvers whose params
+    keep the default ``"float32"`` (any case, e.g. a validation, with float16). Accuracy cost: docs/benchmarks.md,
+    "float16 storage".
+
     Fields (Warp arrays, C order ``[x, y, z]``): ``phi``, ``p``, ``rho`` (float32), ``u`` (vec3), ``solid`` (int32),
-    populations ``f`` (19, nx, ny, nz), ``g`` (Q_g, nx, ny, nz), ``centres`` (vec3), ``radii`` (float32).
+    populations ``f`` (19, nx, ny, nz), ``g`` (Q_g, nx, ny, nz) (float32; with float16 storage the encoded values,
+    ``g`` with Q_g + 1 slots), ``centres`` (vec3), ``radii`` (float32).
     ``time`` counts the steps done.
     """
 
@@ -118,6 +129,12 @@ class PhaseFieldLBM:
 
         require(kernel in codegen.KERNELS, "lbm.kernel", kernel, "one of " + ", ".join(codegen.KERNELS))
         self.kernel = kernel
+        self.storage = params.storage
+        if self.storage == "float32" and os.environ.get("REV2DIKE_LBM_STORAGE", "").strip():
+            # like REV2DIKE_LBM_KERNEL: runs any case with another storage (bench/lbm_float16.py); an explicit
+            # non-default params.storage wins
+            self.storage = os.environ["REV2DIKE_LBM_STORAGE"].strip()
+        require(self.storage in codegen.STORAGES, "lbm.storage", self.storage, "one of " + ", ".join(codegen.STORAGES))
         bd = (os.environ.get("REV2DIKE_LBM_BLOCK", "").strip() or str(codegen.AA_TUNING.get(params.phase_lattice, (0, 256))[1])
               if kernel == "aa" else "256")
         require(bd.isdigit() and 32 <= int(bd) <= 1024 and int(bd) % 32 == 0, "REV2DIKE_LBM_BLOCK", bd,
@@ -130,11 +147,11 @@ class PhaseFieldLBM:
         from rev_sim.lbm import memory
 
         init_warp()
-        memory.check_fits(shape, params.phase_lattice, device, kernel=kernel)  # before any allocation
+        memory.check_fits(shape, params.phase_lattice, device, kernel=kernel, storage=self.storage)  # before any alloc
         # fluid must remain after the mask is built: checked on the host before any kernel runs
         self._check_fluid_left(cen, rad, st)
         self.wp = wp
-        self.K = codegen.kernels(params.phase_lattice, kernel)
+        self.K = codegen.kernels(params.phase_lattice, kernel, self.storage)
         from rev_sim.lbm import kernels as KH
 
         self.KH = KH
@@ -142,12 +159,15 @@ class PhaseFieldLBM:
         Qg = 7 if params.phase_lattice == "D3Q7" else 19
         self.Qg = Qg
         z = lambda *s: wp.zeros(s, dtype=wp.float32, device=device)  # noqa: E731
+        zp = lambda *s: wp.zeros(s, dtype=wp.float32 if self.storage == "float32" else wp.float16,  # noqa: E731
+                                 device=device)
+        sg = Qg + (0 if self.storage == "float32" else 1)  # float16: g_0 as a high + low pair (codegen._Store)
         if kernel == "aa":  # in place: one copy of each population set
-            self.f, self.f_out = z(19, nx, ny, nz), None
-            self.g, self.g_out = z(Qg, nx, ny, nz), None
+            self.f, self.f_out = zp(19, nx, ny, nz), None
+            self.g, self.g_out = zp(sg, nx, ny, nz), None
         else:
-            self.f, self.f_out = z(19, nx, ny, nz), z(19, nx, ny, nz)
-            self.g, self.g_out = z(Qg, nx, ny, nz), z(Qg, nx, ny, nz)
+            self.f, self.f_out = zp(19, nx, ny, nz), zp(19, nx, ny, nz)
+            self.g, self.g_out = zp(sg, nx, ny, nz), zp(sg, nx, ny, nz)
         self.phi, self.p, self.rho = z(nx, ny, nz), z(nx, ny, nz), z(nx, ny, nz)
         self.u = wp.zeros(shape, dtype=wp.vec3, device=device)
         self.phiu = wp.zeros(shape, dtype=wp.vec3, device=device)
@@ -237,13 +257,47 @@ class PhaseFieldLBM:
                 c_new = self.centres.numpy()
                 moved = np.any(np.abs(c_new - c_old) > 1e-6, axis=1)
                 near = (c_new[moved], self.radii.numpy()[moved])
-            v_after = restore_volume(self, v_before, near=near)["volume_after"]
+            with self.populations_float32("g"):  # restore_volume edits g with a float32 kernel
+                v_after = restore_volume(self, v_before, near=near)["volume_after"]
         self._wet()
         if self._mass0 is not None and not conserve_water:
             # covered/uncovered nodes change sum(phi): the conservation check restarts
             self._mass0 = v_after
         return {"volume_before": v_before, "volume_moved": v_moved, "volume_after": v_after,
                 "swept": v_before - v_moved}
+
+    def populations_float32(self, which: str = "fg"):
+        """Context manager: inside it ``f`` and/or ``g`` (``which``: "f", "g" or "fg") are float32 arrays of the
+        decoded populations (for code that edits them with float32 kernels, e.g.
+        :func:`rev_sim.processes.restore_volume`, which edits g); on exit they are encoded back into the stored
+        arrays (one rounding per population). A no-op for ``storage="float32"``."""
+        import contextlib
+
+        require(which in ("f", "g", "fg"), "lbm.populations", which, "f, g or fg")
+
+        @contextlib.contextmanager
+        def cm():
+            if self.storage == "float32":
+                yield self
+                return
+            wp, K = self.wp, self.K
+            stored, views = {}, {}
+            for name, q in (("f", 19), ("g", self.Qg)):
+                if name in which:
+                    stored[name] = getattr(self, name)
+                    views[name] = wp.zeros((q,) + self.shape, dtype=wp.float32, device=self.device)
+                    wp.launch(getattr(K, f"decode_{name}"), dim=self.shape, inputs=[stored[name], views[name]],
+                              device=self.device)
+                    setattr(self, name, views[name])
+            try:
+                yield self
+            finally:
+                for name, arr in stored.items():
+                    setattr(self, name, arr)
+                    wp.launch(getattr(K, f"encode_{name}"), dim=self.shape, inputs=[views[name], arr],
+                              device=self.device)
+
+        return cm()
 
     def set_contact_angle(self, theta_deg: float | Sequence[float], solid_id: int | None = None) -> None:
         """Contact angle (degrees, in (0, 180)) of every solid, or of one solid id."""
@@ -276,8 +330,8 @@ class PhaseFieldLBM:
             wp.launch(self.K.init_populations, dim=self.shape,
                       inputs=[fe, ge, self.phi, self.p, self.u, ph2, self.params.rho_l, self.params.rho_g],
                       device=self.device)
-            wp.launch(KH.init_nodes_eq, dim=self.shape, inputs=[self.solid, old, self.f, self.g, fe, ge],
-                      device=self.device)
+            ine = KH.init_nodes_eq if self.storage == "float32" else self.K.init_nodes_eq
+            wp.launch(ine, dim=self.shape, inputs=[self.solid, old, self.f, self.g, fe, ge], device=self.device)
 
     def _collect_boundary(self) -> None:
         wp, KH = self.wp, self.KH
