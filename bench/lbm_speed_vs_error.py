@@ -28,6 +28,8 @@ CPU = dict(R=(8.0, 10.0, 12.0, 14.0), R_sweep2=10.0, W=(3.0, 4.0, 5.0), gamma=(0
            max_steps=6000, min_steps=1000, check_every=250, tol=1e-3)
 GPU = dict(R=(8.0, 12.0, 16.0, 24.0), R_sweep2=16.0, W=(3.0, 4.0, 6.0), gamma=(0.01, 0.02, 0.05),
            max_steps=60000, min_steps=3000, check_every=500, tol=2e-4)
+# --convergence: the doublet force alone at larger radii on the CPU (W = 4, gamma_lu = 0.02), converged tighter
+CONV = dict(max_steps=20000, min_steps=2000, check_every=500, tol=2e-4)
 GAP_OVER_R = 1.0 / 4.0                 # 1 mm gap at R = 4 mm
 V_OVER_R3 = 0.4                        # V = 0.4 R^3 (25.6 uL at R = 4 mm): a bridge resolved with W = 4 from R = 8
 THETA = 20.0
@@ -89,7 +91,27 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=Path("results/bench/lbm_speed_vs_error"))
     ap.add_argument("--record", action="store_true", help="row in docs/benchmarks.md, plot in docs/figures")
+    ap.add_argument("--convergence", default="",
+                    help="comma-separated radii (lu): only the doublet force error vs R (W = 4, gamma_lu = 0.02, "
+                         "tol 2e-4), printed and written to --json; e.g. 16,20,24 (~15 min on 2 CPU cores)")
     a = ap.parse_args(argv)
+    if a.convergence:
+        from rev2dike.provenance import device_name, resolve_device
+
+        dev = resolve_device(a.device)
+        rows = []
+        for R in (float(x) for x in a.convergence.split(",")):
+            rows.append(run_point(R, 4.0, 0.02, CONV, dev))
+            print(json.dumps(rows[-1]), flush=True)
+        print("| R (lu) | nodes | F/(gamma R) | F_YL/(gamma R) | error | steps | converged | wall s |")
+        print("|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['R']:g} | {r['nodes']} | {r['F_over_gammaR']:.4g} | {r['F_yl_over_gammaR']:.4g} | "
+                  f"{100 * r['rel_err']:.2f} % | {r['steps']} | {r['converged']} | {r['wall_s']:.0f} |")
+        if a.json:
+            a.json.parent.mkdir(parents=True, exist_ok=True)
+            a.json.write_text(json.dumps({"device": device_name(dev), "convergence": rows}, indent=2) + "\n")
+        return 0
     from rev2dike.contract import CaseResult, Metric, format_table, record_row
     from rev2dike.provenance import ROOT, code_version, device_name, resolve_device
 
