@@ -3,6 +3,9 @@ small bridge, the water volume, the memory model and the input checks."""
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -119,32 +122,8 @@ def test_storage_inputs_refused_before_compute():
         LatticeParams(storage="float64").validate()
     from rev_sim.scene import parse_scene, units_of
 
-    BASE = """
-[scene]
-name = "t"
-[domain]
-kind = "box"
-size = [2.4e-3, 2.4e-3, 1.6e-3]
-dx = 1.0e-4
-[materials.glass]
-density = 2500
-[grains]
-material = "glass"
-centres = [[0.7e-3, 1.2e-3, 0.8e-3], [1.7e-3, 1.2e-3, 0.8e-3]]
-radii = [4.0e-4, 5.0e-4]
-[fluid]
-nu_l = 1e-4
-nu_g = 1e-3
-[wetting]
-theta_drying = 40
-theta_wetting = 55
-[initial]
-kind = "bridges"
-gap_max = 3e-4
-droplet_radius = 2e-4
-[[process]]
-kind = "equilibrate"
-"""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_scene_spec import BASE  # the two-grain scene of the scene-spec tests
 
     sc = parse_scene(BASE + '\n[lbm]\nstorage = "float16"\n')
     assert units_of(sc).params.storage == "float16"

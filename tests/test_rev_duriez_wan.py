@@ -11,8 +11,14 @@
 
 import math
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_rev_engine import SCENE as _ENGINE_SCENE  # noqa: E402
 
 from rev_sim import duriez_wan as DW
 from rev_sim import theory as T
@@ -133,37 +139,8 @@ def test_periodic_wrap_gives_the_same_stress():
     assert abs(cut.sigma[0, 0] - ref.sigma[0, 0]) > 0.05 * abs(ref.sigma[0, 0])
 
 
-SCENE = """
-[scene]
-name = "pair"
-[domain]
-kind = "box"
-size = [2.4e-3, 2.0e-3, 2.0e-3]
-dx = 1.0e-4
-[materials.glass]
-density = 2500
-[grains]
-centres = [[0.7e-3, 1.0e-3, 1.0e-3], [1.7e-3, 1.0e-3, 1.0e-3]]
-radii = [4.5e-4, 4.5e-4]
-[fluid]
-nu_l = 1e-5
-nu_g = 1e-4
-[wetting]
-theta_drying = 40
-theta_wetting = 40
-[lbm]
-W = 4.0
-gamma_lu = 0.05
-rho_ref = 1000.0
-check_every = 20
-[initial]
-kind = "bridges"
-gap_max = 3e-4
-droplet_radius = 2.5e-4
-[[process]]
-kind = "equilibrate"
-steps = 60
-"""
+# the fixed-grain pair of tests/test_rev_engine.py, its equilibrate process only
+SCENE = _ENGINE_SCENE.split("[[process]]")[0] + '[[process]]\nkind = "equilibrate"\nsteps = 60\n'
 
 
 def test_engine_records_p_cap_dw_and_the_dataset_keeps_it(tmp_path):
