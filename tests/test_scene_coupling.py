@@ -102,7 +102,7 @@ def test_memory_hook_is_called_before_the_lbm_is_built(monkeypatch):
 
     calls = []
 
-    def check_fits(shape, phase_lattice, device):
+    def check_fits(shape, phase_lattice, device, **kw):
         calls.append((tuple(shape), phase_lattice, device))
         raise InputError("lbm.memory", shape, "a lattice that fits")
 

@@ -108,7 +108,11 @@ def test_batched_update_matches_per_member_reference(monkeypatch):
         parts = M.family_parts(l_last, P, sm)
         want = M.pop_passed(l, M.reverse(l_last, parts, sm, rev))
         for key in want:
-            assert torch.equal(want[key], got[key]), key
+            w, g = want[key], got[key]
+            if w.is_floating_point():   # the same operations, chunked: equal up to round-off (1 ulp on AMD EPYC)
+                assert torch.allclose(w, g, rtol=0.0, atol=1e-14), (key, float((w - g).abs().max()))
+            else:
+                assert torch.equal(w, g), key
     assert np.array_equal(new.direction, new.members[0]["direction"].numpy())
 
 
