@@ -316,7 +316,7 @@ def _parse_packing(i: int, p: dict, base_dir: Path) -> PackingSpec:
         require("arrangement" not in p and "cells" not in p and "jitter" not in p, nm, sorted(p),
                 f"no arrangement/cells/jitter for method {method!r}")
         n = _num(p, "n_grains", nm, lo=8 if method == "dem" else 2, hi=10**6, integer=True)
-    porosity = _num(p, "porosity", nm, lo=0, hi=1, lo_open=True, hi_open=True)
+    porosity = _num(p, "porosity", nm, lo=0, hi=0.75 if method == "dem" else 1, lo_open=True, hi_open=True)
     spec = PackingSpec(name, method, arrangement, cells, n, dist, d_min, d_max, sd, sp, porosity, jitter,
                        tuple(seeds), "", material)
     _check_porosity(spec, nm)
