@@ -90,11 +90,11 @@ def check_step_ratio(scene, units) -> dict:
             "T_cycle": T, "shift_bound_vox": d_vox, "n_lbm": nr * n, "n_dem": nr * m}
 
 
-
 def capillary_torques(M: np.ndarray) -> np.ndarray:
     """Torque about each grain's centre from the moments M_g = sum_f r_f (x) dF_f (n, 3, 3): T_i = eps_ijk M_jk."""
     M = np.asarray(M, dtype=np.float64)
     return np.stack([M[:, 1, 2] - M[:, 2, 1], M[:, 2, 0] - M[:, 0, 2], M[:, 0, 1] - M[:, 1, 0]], axis=1)
+
 
 class DEMDriver:
     """The DEM side of a scene (moving grains, walls, servo), with or without a coupled LBM."""

@@ -188,7 +188,7 @@ def _dist(phi: np.ndarray, W: float) -> np.ndarray:
 
 def microstructure(phi, solid, centres_lu, radii_lu, dx: float, W: float, periodic=(True, True, True),
                    theta: float | None = None, offsets=(1.0, 2.0), ds: float = 0.75, eps: float = 1.5,
-                   g_min: float = 0.05) -> dict:
+                   g_min: float = 0.05, liquid: dict | None = None) -> dict:
     """The four microstructure tensors of Eq. 1.49 in SI (m^3) from a lattice state, and the scalar measures.
 
     phi, solid: host arrays (CONTRIBUTING.md layout); centres_lu (n, 3), radii_lu (n,): the spherical grains, whose
@@ -196,7 +196,8 @@ def microstructure(phi, solid, centres_lu, radii_lu, dx: float, W: float, period
     Eq. 1.49b, which holds for spheres); dx (m); W: interface width (lu) of the profile phi = (1 + tanh(2 d/W))/2;
     ``theta``: impose the contact angle (rad) in nu instead of measuring it at the wall; ``offsets`` (lu): the radii
     R + offsets where phi is sampled; ``ds`` (lu): spacing of the sphere grid; ``eps`` (lu): width of the wetness
-    step along the surface; ``g_min``: floor of |grad_S d| (sin of the smallest resolvable angle)."""
+    step along the surface; ``g_min``: floor of |grad_S d| (sin of the smallest resolvable angle); ``liquid``: the
+    :func:`liquid_lu` of this state when the caller has it already (the lattice pass is not repeated)."""
     phi = np.asarray(phi, dtype=np.float64)
     solid = np.asarray(solid)
     c = np.asarray(centres_lu, dtype=np.float64).reshape(-1, 3)
@@ -210,7 +211,7 @@ def microstructure(phi, solid, centres_lu, radii_lu, dx: float, W: float, period
     require(theta is None or 0 <= theta <= math.pi, "duriez_wan.theta", theta, "None or an angle in [0, pi] rad")
     fluid = solid < 0
     phic = np.clip(phi, 0.0, 1.0)
-    liq = _liquid_lu(phic, fluid, W, per)
+    liq = liquid if liquid is not None else _liquid_lu(phic, fluid, W, per)
     V_l, V_sum, A_la, mu_Snw = liq["V_l"], liq["V_sum_phi"], liq["A_la"], liq["mu_Snw"]
     # (1.49b, d) grain surfaces
     mu_Ssw = np.zeros((3, 3))
@@ -278,19 +279,25 @@ def _liquid_lu(phic: np.ndarray, fluid: np.ndarray, W: float, per) -> dict:
     return {"V_l": V_l, "V_sum_phi": V_sum, "A_la": A_la, "mu_Snw": A_la * np.eye(3) - mm}
 
 
-def liquid_part(phi, solid, dx: float, W: float, s: float, gamma: float, volume: float,
-                periodic=(True, True, True)) -> np.ndarray:
-    """The liquid part of Eq. 1.48, (s mu_Vw + gamma mu_Snw) / V (Pa, 3x3): what the moment form of the grain
-    tractions (``rev_sim.measures.capillary_stress_from_moments``, s mu_Ssw + gamma mu_Gamma) lacks to be the
-    branch-vector tensor -sum_p x_p (x) F_p / V (average-stress theorem on the liquid, module docstring). With the
-    suction of Eq. 5.13 the s V_l term is exact for several clusters at different pressures (sum_i s_i V_i = s V_w).
-    A few passes over the lattice (no per-grain work): ~0.1 us per node on the 2-core CPU."""
+def liquid_lu(phi, solid, W: float, periodic=(True, True, True)) -> dict:
+    """Eqs. 1.49a and 1.49c of a lattice state in lattice units: ``V_l`` (lu^3), ``mu_Snw`` (lu^2), ``A_la``,
+    ``V_sum_phi``; a few passes over the lattice, ~0.1 us per node on the 2-core CPU (no per-grain work)."""
     phi = np.asarray(phi, dtype=np.float64)
     solid = np.asarray(solid)
     per = tuple(bool(p) for p in (periodic if np.ndim(periodic) else (periodic,) * 3))
     require(phi.ndim == 3 and phi.shape == solid.shape, "duriez_wan.phi", phi.shape, f"shape of solid {solid.shape}")
+    return _liquid_lu(np.clip(phi, 0.0, 1.0), solid < 0, W, per)
+
+
+def liquid_part(phi, solid, dx: float, W: float, s: float, gamma: float, volume: float,
+                periodic=(True, True, True), liquid: dict | None = None) -> np.ndarray:
+    """The liquid part of Eq. 1.48, (s mu_Vw + gamma mu_Snw) / V (Pa, 3x3): what the moment form of the grain
+    tractions (``rev_sim.measures.capillary_stress_from_moments``, s mu_Ssw + gamma mu_Gamma) lacks to be the
+    branch-vector tensor -sum_p x_p (x) F_p / V (average-stress theorem on the liquid, module docstring). With the
+    suction of Eq. 5.13 the s V_l term is exact for several clusters at different pressures (sum_i s_i V_i = s V_w).
+    ``liquid``: :func:`liquid_lu` of this state if the caller has it (else computed here)."""
     require(volume > 0 and math.isfinite(volume), "duriez_wan.volume", volume, "a volume > 0 (m^3)")
-    liq = _liquid_lu(np.clip(phi, 0.0, 1.0), solid < 0, W, per)
+    liq = liquid if liquid is not None else liquid_lu(phi, solid, W, periodic)
     sig = (s * liq["V_l"] * dx ** 3 * np.eye(3) + gamma * liq["mu_Snw"] * dx ** 2) / volume
     return 0.5 * (sig + sig.T)
 

@@ -174,7 +174,6 @@ class REVEngine:
                  progress_desc: str | None = None, duriez_wan: bool | None = None):
         plan = scene.plan()
         self.duriez_wan = bool(scene.output.get("duriez_wan", True) if duriez_wan is None else duriez_wan)
-        self.theta_now = scene.theta_drying   # the contact angle the solver imposes (built with theta_drying)
         self.lbm_steps, self.result_states = 0, []   # LBM steps so far (lbm.max_steps), the states being recorded
         self.scene, self.device, self.plan = scene, device, plan
         self.snapshot_dir = Path(snapshot_dir) if snapshot_dir else None
@@ -281,7 +280,17 @@ class REVEngine:
         s_lu = M.suction(cl["water_volume"], cl["p_water"], cl["p_air"])
         s = self.units.pressure_si(s_lu) if math.isfinite(s_lu) else 0.0
         scap = np.zeros((3, 3))
-        if n_g and reg != "dry":
+        from rev_sim.duriez_wan import liquid_lu, liquid_part
+
+        fixed_cap = n_g and reg != "dry"
+        # Eqs. 1.49a/c (one lattice pass), shared by the fixed-grain sigma_cap and the Duriez-Wan cross-check
+        liq = liquid_lu(phi, solid, sc.lbm["W"], per) if (fixed_cap or self.duriez_wan) else None
+        if self.duriez_wan:   # Eq. 1.48 from the geometry, the suction and gamma (rev_sim.duriez_wan)
+            theta = float(self.sim.theta_deg[0]) if n_g else sc.theta_drying   # the angle the solver imposes now
+            dw = M.capillary_stress_duriez_wan(phi, solid, self.c_lu, self.r_lu, sc.dx, sc.lbm["W"], s,
+                                               sc.fluid["gamma"], V, theta, periodic=per, liquid=liq)
+            mech.update(p_cap_dw=dw.p_cap, sigma_cap_dw=dw.sigma)
+        if fixed_cap:
             from rev_sim.lbm.forces import solver_forces
 
             # pressure part relative to the air (a uniform air pressure gives no stress); saturated: the water's
@@ -293,10 +302,8 @@ class REVEngine:
             # part of Eq. 1.48) plus the liquid part s V_l I + gamma mu_Snw (average-stress theorem on the liquid):
             # together the branch-vector tensor -sum x_p (x) F_p / V, i.e. -sigma_cont of Eq. 5.15 once contacts
             # carry the capillary forces (the grain part alone is 63-92 % of it on doublets: docs/rev.md)
-            from rev_sim.duriez_wan import liquid_part
-
             scap = M.capillary_stress_from_moments(gf.M, V) + liquid_part(phi, solid, sc.dx, sc.lbm["W"], s,
-                                                                          sc.fluid["gamma"], V, periodic=per)
+                                                                          sc.fluid["gamma"], V, liquid=liq)
         else:
             F = np.zeros((n_g, 3))
         if self.dem is not None:   # moving grains: the contacts and the walls are measured, not inferred
@@ -316,10 +323,6 @@ class REVEngine:
             chi = M.bishop_chi(scont, stot, s)
             if not math.isfinite(chi):
                 chi = 0.0
-        if self.duriez_wan:   # Eq. 1.48 from the geometry, the suction and gamma (rev_sim.duriez_wan)
-            dw = M.capillary_stress_duriez_wan(phi, solid, self.c_lu, self.r_lu, sc.dx, sc.lbm["W"], s,
-                                               sc.fluid["gamma"], V, self.theta_now, periodic=per)
-            mech.update(p_cap_dw=dw.p_cap, sigma_cap_dw=dw.sigma)
         mg = max((len(g) for g in cl["grains"]), default=0)
         st = State(proc, kind, self.direction, S_r, por, por * S_r, self.units.volume_si(vw),
                    self.units.volume_si(self.intended), s, scont, stot, scap, p_cap, chi, cl["n_water"], cl["n_air"],
@@ -348,7 +351,6 @@ class REVEngine:
         from rev_sim.processes import apply_to_solver
 
         self.sim.set_contact_angle(theta)
-        self.theta_now = theta
         dV = v_target - self.sim.water_volume()
         apply_to_solver(self.sim, dV)
         self.intended = v_target

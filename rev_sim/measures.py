@@ -244,15 +244,16 @@ def bishop_chi(sigma_cont: np.ndarray, sigma_tot: np.ndarray, s: float) -> float
 
 def capillary_stress_duriez_wan(phi: np.ndarray, solid: np.ndarray, centres_lu, radii_lu, dx: float, W: float,
                                 s: float, gamma: float, volume: float, theta_deg: float | None,
-                                periodic=(True, True, True)):
+                                periodic=(True, True, True), liquid: dict | None = None):
     """Duriez-Wan capillary stress (Eqs. 1.48-1.49) of a lattice state, SI: a :class:`rev_sim.duriez_wan.DWStress`
     (``sigma`` in Pa, same sign as the engine's sigma_cap: attractive > 0; ``p_cap`` = tr/3, Eq. 5.16).
 
     ``s``: suction u_a - u_w (Pa, Eq. 5.13), ``gamma``: N/m, ``volume``: the sample volume (m^3) of sigma_cap,
     ``theta_deg``: the contact angle the solver imposes now (None: measured at the walls, biased by 5-19 degrees
-    on voxel fields, see rev_sim.duriez_wan). No bridge-by-bridge assumption: any regime."""
+    on voxel fields, see rev_sim.duriez_wan), ``liquid``: :func:`rev_sim.duriez_wan.liquid_lu` of the state if the
+    caller has it. No bridge-by-bridge assumption: any regime."""
     from rev_sim.duriez_wan import duriez_wan_stress
 
     th = None if theta_deg is None else float(np.radians(theta_deg))
     return duriez_wan_stress(phi, solid, centres_lu, radii_lu, dx, s, gamma, W, volume=volume, periodic=periodic,
-                             theta=th)
+                             theta=th, liquid=liquid)
