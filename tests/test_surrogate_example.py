@@ -12,7 +12,7 @@ from fixtures_hysteresis import write_fixture_dataset  # noqa: E402
 from test_surrogate_strength import write_triaxial_fixture  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-CI_HASH = "9ee9b4030b0f6b71375605da417b7071c22c32b1bfd1493c0b07f6ca0c7a1964"  # data/rev-ci.h5 (data/README.md)
+CI_HASH = "65246cb9fed92a318918313d986b89c8a9279b1abd04bcc683046ed27409267b"  # data/rev-ci.h5 (data/README.md)
 
 
 def _dataset(tmp: Path) -> Path:
@@ -55,8 +55,8 @@ def test_example_script_reduced(tmp_path):
     assert "strength head" in r.stdout
     if card["training"]["dataset_sha256"] == CI_HASH:
         # the stated error of this reduced run on the CI dataset (1 member, 25 epochs; measured S_r 0.319,
-        # suction 8.73, p* 1.85, chi 0.218 on the 2-core CPU, dataset 9ee9b403 with the liquid part in p_cap):
-        # p* and chi beat their baselines already
+        # suction 8.73, p* 1.85, chi 0.218 on the 2-core CPU on the dataset 9ee9b403; the thresholds also hold on
+        # the final 65246cb9): p* and chi beat their baselines already
         m = {k: v["value"] for k, v in ev["metrics"].items()}
         assert m["surrogate_Sr_rmse"] < 0.5 and m["surrogate_p_cap_rmse"] < 2.5 and m["surrogate_chi_rmse"] < 0.25, m
         assert m["surrogate_p_cap_rmse"] < min(m["baseline_vg_p_cap_rmse"], m["baseline_scaling_p_cap_rmse"]), m
