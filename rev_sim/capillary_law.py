@@ -446,9 +446,5 @@ class PendularLaw:
 
 
 def check_coupled(hydraulics: str) -> None:
-    """The LBM-coupled wet triaxial (suction evolving with the grains) needs moving grains in the LBM."""
+    """The hydraulics of a wet triaxial: "dry", "pendular" (this module) or "lbm" (:mod:`rev_sim.triaxial_lbm`)."""
     require(hydraulics in ("dry", "pendular", "lbm"), "triaxial.hydraulics", hydraulics, "dry | pendular | lbm")
-    if hydraulics == "lbm":
-        raise InputError("triaxial.hydraulics", "lbm", "dry | pendular",
-                         "the LBM-coupled wet triaxial needs the coupled engine with moving grains "
-                         "(rev_sim.engine, not landed yet): use the fixed pendular law for now")

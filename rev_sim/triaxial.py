@@ -27,8 +27,9 @@ Coupling hook: ``wet_hook(system) -> WetState | None`` is called every ``hook_ev
 loading); it may set per-grain capillary forces with ``system.set_external_forces`` or into ``system.ext_f``
 (kept until changed) and returns the hydraulic state (suction, S_r, p_cap, n_bridges) recorded along the path;
 a hook with a ``wet_state(system)`` method is asked for the state at each record instead. Without it the test is
-dry. :func:`wet_triaxial` runs the test with the fixed pendular capillary law (``rev_sim.capillary_law``); the
-LBM-coupled test (``hydraulics="lbm"``) raises InputError until the coupled engine moves grains in the LBM.
+dry. :func:`wet_triaxial` runs the test with the fixed pendular capillary law (``hydraulics="pendular"``,
+``rev_sim.capillary_law``) or with the capillary forces of the phase-field LBM on the moving sample, suction
+evolving at constant water volume, every regime (``hydraulics="lbm"``, ``rev_sim.triaxial_lbm``).
 Campaigns: :func:`run_sweep` (S_r x sigma_3 x packing density, records to a dataset), ``python -m
 rev_sim.triaxial SPEC.toml --out FILE``.
 """
@@ -362,10 +363,12 @@ def wet_triaxial(system, sigma3: float, S_r: float, eps_a_max: float = 0.15, *, 
                  **kw) -> TriaxialPath:
     """Drained triaxial at constant water volume: ``hydraulics`` "pendular" (the fixed pendular capillary law of
     :mod:`rev_sim.capillary_law` on the grains' bridges: water S_r V_void shared by the pairs closer than
-    ``init_gap`` R_max, bridges formed at contact and broken beyond rupture) or "lbm" (the coupled engine, suction
-    evolving: not available yet, InputError); S_r = 0 or "dry" runs :func:`run_triaxial` dry. The sample is
-    consolidated again to sigma_3 with the capillary forces on (they pull the grains together), then sheared;
-    ``kw`` go to :func:`run_triaxial`. The path's ``info["wet"]`` holds the law's constants."""
+    ``init_gap`` R_max, bridges formed at contact and broken beyond rupture) or "lbm" (the phase-field LBM on the
+    moving sample, :class:`rev_sim.triaxial_lbm.LBMHydraulics`: water S_r V_void in the smallest pores, suction,
+    clusters and regime evolving with the grains; ``law_kw`` go to it, e.g. ``nodes_per_d50``); S_r = 0 or "dry"
+    runs :func:`run_triaxial` dry. The sample is consolidated again to sigma_3 with the capillary forces on (they
+    pull the grains together), then sheared; ``kw`` go to :func:`run_triaxial`. The path's ``info["wet"]`` holds
+    the law's constants."""
     from rev_sim.capillary_law import PendularLaw, check_coupled
 
     check_coupled(hydraulics)
@@ -375,8 +378,13 @@ def wet_triaxial(system, sigma3: float, S_r: float, eps_a_max: float = 0.15, *, 
         path = run_triaxial(system, sigma3, eps_a_max, **kw)
         path.info["wet"] = {"capillary_law": "dry", "S_r_initial": 0.0}
         return path
-    law = PendularLaw(S_r, theta_deg, volume_mode=volume_mode, init_gap=init_gap, **(law_kw or {}))
-    # input checks of the test before the bridges are made
+    if hydraulics == "lbm":
+        from rev_sim.triaxial_lbm import LBMHydraulics
+
+        law = LBMHydraulics(S_r, theta_deg, **(law_kw or {}))
+    else:
+        law = PendularLaw(S_r, theta_deg, volume_mode=volume_mode, init_gap=init_gap, **(law_kw or {}))
+    # input checks of the test before the water is put in
     rate = kw.get("strain_rate") or 1.0
     check_inputs(system, sigma3, eps_a_max, rate, kw.get("n_records", 60))
     law.attach(system)
@@ -385,11 +393,11 @@ def wet_triaxial(system, sigma3: float, S_r: float, eps_a_max: float = 0.15, *, 
 
 SWEEP_KEYS = {"grains": int, "states": list, "confining_kPa": list, "saturations": list, "prepare_kPa": float,
               "eps_a_max": float, "inertial": float, "records": int, "seed": int, "theta_deg": float,
-              "volume_mode": str, "hydraulics": str, "device": str}
+              "volume_mode": str, "hydraulics": str, "device": str, "nodes_per_d50": float}
 SWEEP_DEFAULTS = {"grains": 600, "states": ["dense"], "confining_kPa": [10.0, 20.0, 40.0],
                   "saturations": [0.0, 0.02, 0.05, 0.1], "prepare_kPa": 0.0, "eps_a_max": 0.15, "inertial": 2.5e-4,
                   "records": 60, "seed": 0, "theta_deg": 0.0, "volume_mode": "fixed", "hydraulics": "pendular",
-                  "device": "cpu"}
+                  "device": "cpu", "nodes_per_d50": 10.0}
 
 
 def sweep_spec(spec: dict | str) -> dict:
@@ -410,6 +418,8 @@ def sweep_spec(spec: dict | str) -> dict:
     bad = sorted(set(spec) - set(SWEEP_KEYS))
     require(not bad, "triaxial spec", bad, f"keys among {sorted(SWEEP_KEYS)}")
     out = {**SWEEP_DEFAULTS, **spec}
+    if out.get("hydraulics") == "lbm" and "theta_deg" not in spec:
+        out["theta_deg"] = 25.0   # the thesis REV's contact angle (the pendular default 0 is not an LBM angle)
     for k, t in SWEEP_KEYS.items():
         v = out[k]
         if t is float and isinstance(v, int):
@@ -438,7 +448,14 @@ def sweep_spec(spec: dict | str) -> dict:
     if out["hydraulics"] == "pendular":
         hi = [s for s in out["saturations"] if s > PENDULAR_SR_MAX]
         require(not hi, "triaxial.saturations", hi,
-                f"S_r <= {PENDULAR_SR_MAX:g} with the pendular law (higher saturations need the LBM-coupled engine)")
+                f"S_r <= {PENDULAR_SR_MAX:g} with the pendular law (higher saturations: hydraulics = 'lbm')")
+    if out["hydraulics"] == "lbm":
+        one = [s for s in out["saturations"] if s >= 1]
+        require(not one, "triaxial.saturations", one, "S_r < 1 with the LBM (a saturated sample has no capillarity)")
+        require(out["theta_deg"] > 0, "triaxial.theta_deg", out["theta_deg"],
+                "a contact angle in (0, 90) degrees with the LBM (the thesis REV: 25)")
+        require(6 <= out["nodes_per_d50"] <= 64, "triaxial.nodes_per_d50", out["nodes_per_d50"],
+                "a lattice resolution in [6, 64] nodes per D50")
     return out
 
 
@@ -471,8 +488,9 @@ def run_sweep(spec: dict | str, out=None, *, device: str | None = None, progress
                                            seed=sp["seed"], device=dev, **kwp)
                 for sr in sp["saturations"]:
                     s = clone_sample(base)
+                    lkw = {"nodes_per_d50": sp["nodes_per_d50"], "device": dev} if sp["hydraulics"] == "lbm" else None
                     path = wet_triaxial(s, s3, float(sr), sp["eps_a_max"], hydraulics=sp["hydraulics"],
-                                        theta_deg=sp["theta_deg"], volume_mode=sp["volume_mode"],
+                                        theta_deg=sp["theta_deg"], volume_mode=sp["volume_mode"], law_kw=lkw,
                                         inertial=sp["inertial"], n_records=sp["records"], progress=progress)
                     path.info["porosity_prepared"] = float(pk.porosity)
                     paths[(state, s3, float(sr))] = path

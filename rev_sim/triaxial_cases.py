@@ -122,14 +122,34 @@ def triaxial_dry(ctx: CaseContext) -> None:
 
 def _wet_sizes(ctx: CaseContext) -> dict:
     if ctx.size == "ci":
-        return {"n": int(ctx.options.get("grains") or 300), "inertial": 5e-4, "eps": 0.10, "records": 25,
-                "sr": "0,0.02,0.05,0.1"}
-    return {"n": int(ctx.options.get("grains") or 3750), "inertial": 2e-4, "eps": 0.15, "records": 60,
-            "sr": "0,0.01,0.02,0.05,0.1,0.2"}
+        z = {"n": int(ctx.options.get("grains") or 300), "inertial": 5e-4, "eps": 0.10, "records": 25,
+             "sr": "0,0.02,0.05,0.1", "lbm_n": 150, "lbm_sr": "0.3,0.6,0.9", "npd": 10.0, "lbm_records": 20,
+             "init_steps": 600, "relax_steps": 40}
+    else:
+        z = {"n": int(ctx.options.get("grains") or 3750), "inertial": 2e-4, "eps": 0.15, "records": 60,
+             "sr": "0,0.01,0.02,0.05,0.1,0.2", "lbm_n": 1000, "lbm_sr": "0.25,0.45,0.7,0.9", "npd": 16.0,
+             "lbm_records": 30, "init_steps": 1500, "relax_steps": 60}
+    z["lbm_n"] = int(ctx.options.get("lbm_grains") or z["lbm_n"])
+    z["npd"] = float(ctx.options.get("nodes_per_d50") or z["npd"])
+    return z
 
 
 def triaxial_wet(ctx: CaseContext) -> None:
-    """Dense packing at sigma_3 = 10 kPa (``confining``), dry and at several S_r with the fixed pendular law."""
+    """Dense packing at sigma_3 = 10 kPa (``confining``), dry and at several S_r: the fixed pendular law in the
+    pendular range and the LBM-coupled test (``rev_sim.triaxial_lbm``) from funicular to near saturation
+    (``hydraulics`` picks the parts)."""
+    parts = [h.strip() for h in str(ctx.options.get("hydraulics") or "pendular,lbm").split(",") if h.strip()]
+    from rev2dike.errors import require
+
+    require(parts and set(parts) <= {"pendular", "lbm"}, "triaxial-wet.hydraulics", ",".join(parts),
+            "pendular, lbm or pendular,lbm")
+    if "pendular" in parts:
+        _wet_pendular(ctx)
+    if "lbm" in parts:
+        _wet_lbm(ctx)
+
+
+def _wet_pendular(ctx: CaseContext) -> None:
     import time
 
     import numpy as np
@@ -202,8 +222,8 @@ def triaxial_wet(ctx: CaseContext) -> None:
     ctx.check("bridges_along_the_path", all(int(np.min(paths[("dense", s_ref, sr)].n_bridges)) > 0 for sr in wet))
     ctx.check("dry_record_has_no_bridges", int(np.max(paths[("dense", s_ref, 0.0)].n_bridges)) == 0)
     ctx.check("consolidation_converged", all(p.info.get("consolidation_converged", False) for p in paths.values()))
-    ctx.note("pendular law only: the fall of q back toward the dry value near saturation (thesis figure 7.1, "
-             "w = 27.32 %) needs the funicular/capillary regimes of the LBM-coupled engine and is not tested here")
+    ctx.note("pendular law part: the fall of q back toward the dry value near saturation (thesis figure 7.1, "
+             "w = 27.32 %) needs the funicular/capillary regimes: the lbm_* metrics and checks (LBM-coupled part)")
     if _data_ok(ctx):
         from rev_sim import dataset as D
 
@@ -219,6 +239,136 @@ def triaxial_wet(ctx: CaseContext) -> None:
     ctx.artifact(png)
 
 
+def _wet_lbm(ctx: CaseContext) -> None:
+    """The LBM-coupled part: one dense packing (``lbm_grains``) at sigma_3 = 10 kPa, cloned dry and at the
+    ``lbm_saturations`` (funicular to near saturation), capillary forces from the phase-field LBM on the moving
+    sample at constant water volume (theta ``lbm_theta``)."""
+    import time
+
+    import numpy as np
+
+    from rev_sim.dem.validation import _data_ok
+    from rev_sim.strength import wet_strength, wet_test
+    from rev_sim.triaxial import clone_sample, record_of, sweep_case_id, triaxial_sample, wet_triaxial
+    from rev_sim.triaxial_plots import entries_from_paths, figure_campaign
+
+    z = _wet_sizes(ctx)
+    s3 = float(str(ctx.options.get("confining") or "10").split(",")[0]) * 1e3
+    srs = sorted({float(v) for v in str(ctx.options.get("lbm_saturations") or z["lbm_sr"]).split(",")} - {0.0})
+    theta = float(ctx.options.get("lbm_theta") or 25.0)
+    kw = {"nodes_per_d50": z["npd"], "init_steps": z["init_steps"], "relax_steps": z["relax_steps"],
+          "device": ctx.device}
+    t0 = time.perf_counter()
+    pk, base = triaxial_sample(z["lbm_n"], "dense", s3, seed=ctx.seed, device=ctx.device)
+    paths: dict = {}
+    times: dict = {}
+    for sr in [0.0] + srs:
+        t1 = time.perf_counter()
+        p = wet_triaxial(clone_sample(base), s3, sr, z["eps"], hydraulics="lbm" if sr > 0 else "dry",
+                         theta_deg=theta, law_kw=kw, inertial=z["inertial"], n_records=z["lbm_records"])
+        p.info["porosity_prepared"] = float(pk.porosity)
+        paths[("dense", s3, sr)] = p
+        times[sr] = time.perf_counter() - t1
+    ctx.metric("lbm_wall_s_tests", time.perf_counter() - t0, None, "s")
+    ws = wet_strength([wet_test(p, S_r=sr, sigma3=s3, cs_from=CS_FROM) for (_, _, sr), p in paths.items()])
+    q = {sr: float(np.max(p.q)) for (_, _, sr), p in paths.items()}
+    # the mean deviator over the second half of the strain: less noisy than the peak of a small sample
+    qm = {sr: float(np.mean(p.q[p.eps_a >= 0.5 * z["eps"]])) for (_, _, sr), p in paths.items()}
+    ctx.metric("lbm_grains", z["lbm_n"], None, "")
+    ctx.metric("lbm_nodes_per_d50", z["npd"], None, "")
+    ctx.metric("lbm_q_peak_dry", q[0.0], None, "Pa")
+    ctx.metric("lbm_q_mean_dry", qm[0.0], None, "Pa")
+    for sr in srs:
+        p = paths[("dense", s3, sr)]
+        w = p.info["wet"]
+        row = next(r for r in ws.rows if abs(r.S_r - sr) < 1e-9)
+        tag = f"Sr{sr:g}"
+        ctx.metric(f"lbm_q_peak_{tag}", q[sr], None, "Pa")
+        ctx.metric(f"lbm_q_peak_ratio_{tag}", q[sr] / q[0.0], None, "")
+        ctx.metric(f"lbm_q_mean_ratio_{tag}", qm[sr] / qm[0.0], None, "")
+        ctx.metric(f"lbm_suction_start_{tag}", float(p.suction[0]), None, "Pa")
+        ctx.metric(f"lbm_suction_end_{tag}", float(p.suction[-1]), None, "Pa")
+        ctx.metric(f"lbm_p_cap_start_{tag}", float(p.p_cap[0]), None, "Pa")
+        ctx.metric(f"lbm_p_cap_end_{tag}", float(p.p_cap[-1]), None, "Pa")
+        ctx.metric(f"lbm_S_r_end_{tag}", float(p.S_r[-1]), None, "")
+        ctx.metric(f"lbm_chi_start_{tag}", float(p.p_cap[0] / p.suction[0]) if p.suction[0] > 0 else 0.0, None, "")
+        ctx.metric(f"lbm_c_app_peak_{tag}", row.c_app_peak, None, "Pa")
+        ctx.metric(f"lbm_c_bishop_pcap_{tag}", row.c_bishop_pcap, None, "Pa")
+        ctx.metric(f"lbm_c_bishop_Sr_{tag}", row.c_bishop_Sr, None, "Pa")
+        ctx.note(f"LBM S_r = {sr:g}: regime {w['regime_start']} -> {w['regime_end']}, water clusters "
+                 f"{w['n_water_clusters_start']} -> {w['n_water_clusters_end']}, trapped bubbles at the end "
+                 f"{w['n_trapped_bubbles_end']}, lattice {w['lattice']}, {w['n_updates']} updates, "
+                 f"{w['lbm_steps']} LBM steps")
+        ctx.metric(f"lbm_updates_{tag}", w["n_updates"], None, "")
+        ctx.metric(f"lbm_volume_drift_{tag}", w["volume_drift_max"], None, "", tol=1e-3)
+        ctx.metric(f"lbm_time_per_test_{tag}", times[sr], None, "s")
+    inter = [sr for sr in srs if sr < 0.8]
+    near = [sr for sr in srs if sr >= 0.8]
+    # thesis figure 7.1: q above the dry curve at intermediate water contents, back toward it near saturation
+    if inter:
+        ctx.check("lbm_wet_above_dry_at_intermediate_S_r", all(qm[sr] > 1.03 * qm[0.0] for sr in inter))
+    if inter and near:
+        top = max(qm[sr] for sr in inter)
+        ctx.check("lbm_falls_back_toward_dry_near_saturation",
+                  all(qm[sr] - qm[0.0] < 0.5 * (top - qm[0.0]) for sr in near))
+    su = [float(paths[("dense", s3, sr)].suction[0]) for sr in srs]
+    ctx.check("lbm_suction_falls_with_S_r", all(a > b for a, b in zip(su, su[1:])))
+    ctx.check("lbm_p_cap_positive_when_wet", all(float(np.min(paths[("dense", s3, sr)].p_cap)) > 0 for sr in srs))
+    ctx.check("lbm_consolidation_converged",
+              all(p.info.get("consolidation_converged", False) for p in paths.values()))
+    if _data_ok(ctx):
+        from rev_sim import dataset as D
+
+        with D.DatasetWriter(ctx.path("triaxial_wet_lbm.h5"), overwrite=True) as wr:
+            for (state, s, sr), p in paths.items():
+                wr.write_case(sweep_case_id(state, s, sr), record_of(p, state, ctx.seed, ctx.device))
+        ctx.artifact(ctx.path("triaxial_wet_lbm.h5"))
+    png = ctx.path(f"triaxial_wet_lbm_{ctx.size}.png")
+    figure_campaign(entries_from_paths(paths), png,
+                    f"wet drained triaxial, LBM-coupled capillarity (theta = {theta:g} deg, {z['npd']:g} nodes per "
+                    f"D50), {z['lbm_n']} grains, dense, sigma_3 = {s3 / 1e3:g} kPa")
+    ctx.artifact(png)
+
+
+def bench_triaxial_lbm(ctx: CaseContext) -> None:
+    """Time of one LBM-coupled wet triaxial test (dense, sigma_3 = 10 kPa, S_r ``saturation``): ci 60 grains at 10
+    nodes per D50 to 3 %; paper the thesis REV (3,750 grains) at 12 nodes per D50 to 15 %; the share of each part."""
+    import time
+
+    from rev_sim.triaxial import triaxial_sample, wet_triaxial
+
+    ci = ctx.size == "ci"
+    n = int(ctx.options.get("grains") or (60 if ci else 3750))
+    npd = float(ctx.options.get("nodes_per_d50") or (10.0 if ci else 12.0))
+    sr = float(ctx.options.get("saturation") or 0.5)
+    eps = float(ctx.options.get("eps_a") or (0.03 if ci else 0.15))
+    t0 = time.perf_counter()
+    pk, s = triaxial_sample(n, "dense", 10e3, seed=ctx.seed, device=ctx.device)
+    t_pack = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    p = wet_triaxial(s, 10e3, sr, eps, hydraulics="lbm", theta_deg=25.0,
+                     law_kw={"nodes_per_d50": npd, "init_steps": 600 if ci else 1500, "relax_steps": 40 if ci else 60,
+                             "device": ctx.device}, inertial=5e-4 if ci else 2e-4, n_records=10 if ci else 20)
+    t_test = time.perf_counter() - t1
+    w = p.info["wet"]
+    ctx.metric("time_per_test", t_test, None, "s")
+    ctx.metric("time_packing", t_pack, None, "s")
+    ctx.metric("grains", n, None, "")
+    ctx.metric("lattice_nodes", w["lattice_nodes"], None, "nodes")
+    ctx.metric("dem_steps", int(p.info["steps_shear"]) + int(p.info.get("consolidation_steps", 0)), None, "")
+    ctx.metric("lbm_steps", w["lbm_steps"], None, "")
+    ctx.metric("updates", w["n_updates"], None, "")
+    ctx.metric("wall_layer_moves", w["wall_layer_moves"], None, "")
+    for k in ("init", "lbm", "mask", "forces", "measure"):
+        ctx.metric(f"time_{k}", w[f"time_{k}_s"], None, "s")
+    ctx.metric("time_dem_and_rest", t_test - sum(w[f"time_{k}_s"] for k in ("init", "lbm", "mask", "forces",
+                                                                           "measure")), None, "s")
+    ctx.metric("q_peak", float(p.q.max()), None, "Pa")
+    ctx.metric("suction_start", float(p.suction[0]), None, "Pa")
+    ctx.metric("volume_drift_max", w["volume_drift_max"], None, "", tol=1e-3)
+    ctx.note(f"lattice {w['lattice']} at {npd:g} nodes per D50, eps_a to {eps:g}, S_r {sr:g}")
+
+
 CASES: list[Case] = [
     Case("triaxial-dry", "validate", "rev_sim.triaxial_cases:triaxial_dry",
          "REV dry drained triaxial, dense and loose: peak / critical-state friction angles vs linear-contact DEM, "
@@ -229,13 +379,28 @@ CASES: list[Case] = [
                   Option("prepare", float, 0.0, "preparation stress of every packing in kPa, then "
                                                 "consolidation to each sigma_3 (0: prepared at sigma_3)"))),
     Case("triaxial-wet", "validate", "rev_sim.triaxial_cases:triaxial_wet",
-         "REV wet drained triaxial with the fixed pendular capillary law: deviatoric peak above the dry one at "
-         "intermediate S_r (thesis fig. 7.1), c_app(S_r) vs Bishop chi s tan(phi')",
+         "REV wet drained triaxial, fixed pendular capillary law (pendular S_r) and LBM-coupled capillarity "
+         "(funicular to near saturation): q above the dry one at intermediate S_r, back toward it near "
+         "saturation (thesis fig. 7.1), c_app(S_r) vs Bishop chi s tan(phi')",
          options=(Option("grains", int, 0, "grains per sample (0: 300 ci, 3750 paper)"),
                   Option("confining", str, "10", "confining stresses sigma_3 in kPa, comma-separated "
                                                   "(several give the envelopes per S_r)"),
                   Option("saturations", str, "", "degrees of saturation, comma-separated (0 = dry is always "
                                                  "added; default 0.02,0.05,0.1 ci, 0.01-0.2 paper)"),
                   Option("theta", float, 0.0, "contact angle of the pendular law (degrees)"),
-                  Option("prepare", float, 0.0, "preparation stress of every packing in kPa (0: at sigma_3)"))),
+                  Option("prepare", float, 0.0, "preparation stress of every packing in kPa (0: at sigma_3)"),
+                  Option("hydraulics", str, "pendular,lbm", "parts to run: pendular, lbm or pendular,lbm"),
+                  Option("lbm_grains", int, 0, "grains of the LBM-coupled sample (0: 150 ci, 1000 paper)"),
+                  Option("lbm_saturations", str, "", "S_r of the LBM-coupled tests, comma-separated (dry added; "
+                                                     "default 0.3,0.6,0.9 ci, 0.25,0.45,0.7,0.9 paper)"),
+                  Option("lbm_theta", float, 25.0, "grain contact angle of the LBM-coupled tests (degrees)"),
+                  Option("nodes_per_d50", float, 0.0, "LBM resolution (0: 10 ci, 16 paper)"))),
+    Case("triaxial-lbm", "bench", "rev_sim.triaxial_cases:bench_triaxial_lbm",
+         "time of one LBM-coupled wet triaxial test (ci 60 grains, paper the 3,750-grain thesis REV) and the "
+         "share of LBM, mask moves, forces, measures, DEM",
+         sizes=("ci", "paper"),
+         options=(Option("grains", int, 0, "grains (0: 60 ci, 3750 paper)"),
+                  Option("nodes_per_d50", float, 0.0, "LBM resolution (0: 10 ci, 12 paper)"),
+                  Option("saturation", float, 0.5, "degree of saturation"),
+                  Option("eps_a", float, 0.0, "axial strain of the test (0: 0.03 ci, 0.15 paper)"))),
 ]

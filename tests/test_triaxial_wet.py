@@ -110,8 +110,8 @@ def test_bad_input():
         PendularLaw(0.0)
     with pytest.raises(InputError, match="capillary.theta"):
         PendularLaw(0.05, theta_deg=95)
-    with pytest.raises(InputError, match="coupled engine"):
-        wet_triaxial(None, 10e3, 0.1, hydraulics="lbm")
+    with pytest.raises(InputError, match="triaxial.hydraulics"):
+        wet_triaxial(None, 10e3, 0.1, hydraulics="capillary")
     with pytest.raises(InputError, match="triaxial.sigma3"):
         wet_triaxial(None, 0.0, 0.1)
     with pytest.raises(InputError, match="triaxial spec"):
@@ -222,6 +222,6 @@ def test_cli_main_reports_bad_spec(tmp_path, capsys):
     from rev_sim.triaxial import main
 
     f = tmp_path / "s.toml"
-    f.write_text("[triaxial]\nsaturations = [0, 0.5]\nhydraulics = 'lbm'\n")
+    f.write_text("[triaxial]\nsaturations = [0, 0.5]\nhydraulics = 'pendular'\n")
     assert main([str(f), "--out", str(tmp_path / "o.h5")]) == 2
-    assert "coupled engine" in capsys.readouterr().err
+    assert "hydraulics = 'lbm'" in capsys.readouterr().err
