@@ -127,8 +127,8 @@ def _wet_sizes(ctx: CaseContext) -> dict:
              "init_steps": 600, "relax_steps": 40}
     else:
         z = {"n": int(ctx.options.get("grains") or 3750), "inertial": 2e-4, "eps": 0.15, "records": 60,
-             "sr": "0,0.01,0.02,0.05,0.1,0.2", "lbm_n": 1000, "lbm_sr": "0.25,0.45,0.7,0.9", "npd": 16.0,
-             "lbm_records": 30, "init_steps": 1500, "relax_steps": 60}
+             "sr": "0,0.01,0.02,0.05,0.1,0.2", "lbm_n": 1000, "lbm_sr": "0.25,0.45,0.7,0.9", "npd": 14.0,
+             "lbm_records": 25, "init_steps": 1500, "relax_steps": 60}
     z["lbm_n"] = int(ctx.options.get("lbm_grains") or z["lbm_n"])
     z["npd"] = float(ctx.options.get("nodes_per_d50") or z["npd"])
     return z
@@ -394,7 +394,7 @@ CASES: list[Case] = [
                   Option("lbm_saturations", str, "", "S_r of the LBM-coupled tests, comma-separated (dry added; "
                                                      "default 0.3,0.6,0.9 ci, 0.25,0.45,0.7,0.9 paper)"),
                   Option("lbm_theta", float, 25.0, "grain contact angle of the LBM-coupled tests (degrees)"),
-                  Option("nodes_per_d50", float, 0.0, "LBM resolution (0: 10 ci, 16 paper)"))),
+                  Option("nodes_per_d50", float, 0.0, "LBM resolution (0: 10 ci, 14 paper)"))),
     Case("triaxial-lbm", "bench", "rev_sim.triaxial_cases:bench_triaxial_lbm",
          "time of one LBM-coupled wet triaxial test (ci 60 grains, paper the 3,750-grain thesis REV) and the "
          "share of LBM, mask moves, forces, measures, DEM",
