@@ -124,11 +124,11 @@ def _wet_sizes(ctx: CaseContext) -> dict:
     if ctx.size == "ci":
         z = {"n": int(ctx.options.get("grains") or 300), "inertial": 5e-4, "eps": 0.10, "records": 25,
              "sr": "0,0.02,0.05,0.1", "lbm_n": 150, "lbm_sr": "0.3,0.6,0.9", "npd": 10.0, "lbm_records": 20,
-             "init_steps": 600, "relax_steps": 40}
+             "init_steps": 2000, "relax_steps": 40}
     else:
         z = {"n": int(ctx.options.get("grains") or 3750), "inertial": 2e-4, "eps": 0.15, "records": 60,
              "sr": "0,0.01,0.02,0.05,0.1,0.2", "lbm_n": 1000, "lbm_sr": "0.25,0.45,0.7,0.9", "npd": 14.0,
-             "lbm_records": 25, "init_steps": 1500, "relax_steps": 60}
+             "lbm_records": 25, "init_steps": 3000, "relax_steps": 60}
     z["lbm_n"] = int(ctx.options.get("lbm_grains") or z["lbm_n"])
     z["npd"] = float(ctx.options.get("nodes_per_d50") or z["npd"])
     return z
@@ -347,7 +347,7 @@ def bench_triaxial_lbm(ctx: CaseContext) -> None:
     t_pack = time.perf_counter() - t0
     t1 = time.perf_counter()
     p = wet_triaxial(s, 10e3, sr, eps, hydraulics="lbm", theta_deg=25.0,
-                     law_kw={"nodes_per_d50": npd, "init_steps": 600 if ci else 1500, "relax_steps": 40 if ci else 60,
+                     law_kw={"nodes_per_d50": npd, "init_steps": 600 if ci else 3000, "relax_steps": 40 if ci else 60,
                              "device": ctx.device}, inertial=5e-4 if ci else 2e-4, n_records=10 if ci else 20)
     t_test = time.perf_counter() - t1
     w = p.info["wet"]
