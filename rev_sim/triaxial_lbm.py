@@ -41,7 +41,9 @@ h found by bisection so that sum phi = S_r V_void exactly: rings around the cont
 funicular clusters, then a sample with its air in the largest pores near saturation (the drainage order of
 pore sizes); then ``init_steps`` LBM steps relax it at fixed grains before the wet consolidation.
 
-**Measures at each record** (:meth:`LBMHydraulics.wet_state`): S_r = sum phi / V_void (lattice); suction
+**Measures at each record** (:meth:`LBMHydraulics.wet_state`): S_r = V_w / V_void (V_w = sum phi dx^3, constant;
+V_void = wall box minus grains, continuous: the lattice's pore-node count jumps by a layer when a wall crosses
+one); suction
 (Eq. 5.13: volume-weighted u_a - u_w over the water clusters, percolating air's pressure;
 :func:`rev_sim.measures.clusters`); p_cap = tr(sigma_cap) / 3 (Eq. 5.16) with sigma_cap = -(1/V) sum_g
 x_g (x) F_g over the grains (the capillary stress carried by the contacts of the sample in the walled box,
@@ -102,9 +104,11 @@ def second_surface_distance(fluid_idx: np.ndarray, centres_lu: np.ndarray, radii
     return surf[:, 1] if k >= 2 else surf[:, 0]
 
 
-def initial_water(solid: np.ndarray, centres_lu, radii_lu, S_r: float, W: float) -> tuple[np.ndarray, float]:
-    """phi (float32, lattice shape) holding S_r of the fluid nodes' volume, water in the pore nodes closest to two
-    grains (module docstring); returns (phi, h) with h the distance threshold (lu)."""
+def initial_water(solid: np.ndarray, centres_lu, radii_lu, S_r: float, W: float,
+                  void_lu: float | None = None) -> tuple[np.ndarray, float]:
+    """phi (float32, lattice shape) holding S_r of the pore volume ``void_lu`` (lu^3; default the fluid-node
+    count), water in the pore nodes closest to two grains (module docstring); returns (phi, h) with h the distance
+    threshold (lu)."""
     from rev_sim.lbm.init import _profile
 
     fluid = solid < 0
@@ -112,7 +116,7 @@ def initial_water(solid: np.ndarray, centres_lu, radii_lu, S_r: float, W: float)
     require(n_f > 0, "triaxial.lbm", "mask", "a lattice with pore nodes")
     idx = np.argwhere(fluid)
     d2 = second_surface_distance(idx, np.asarray(centres_lu, np.float64), np.asarray(radii_lu, np.float64))
-    target = float(S_r) * n_f
+    target = float(S_r) * (n_f if void_lu is None else float(void_lu))
     lo, hi = -2.0 * W, float(d2.max()) + 2.0 * W
     for _ in range(60):   # sum phi is monotonic in h
         h = 0.5 * (lo + hi)
@@ -225,7 +229,9 @@ class LBMHydraulics:
         self.sim = PhaseFieldLBM(self.shape, self.units.params, device=self.device, centres=x_lu, radii=self.r_lu,
                                  static_solid=static, theta_deg=theta)
         solid = self.sim.solid_numpy()
-        phi, self.h_init = initial_water(solid, x_lu, self.r_lu, self.S_r0, self.W)
+        self.v_grains = float(np.sum(4.0 / 3.0 * math.pi * system.radii ** 3))
+        phi, self.h_init = initial_water(solid, x_lu, self.r_lu, self.S_r0, self.W,
+                                         void_lu=self.void_volume(system) / self.dx ** 3)
         self.sim.set_phi(phi)
         self.v0 = self.sim.water_volume()
         self._x_last, self._w_last = system.positions(), w.copy()
@@ -242,6 +248,12 @@ class LBMHydraulics:
         self._set_forces()
         self.first = self.measure()
         return self
+
+    def void_volume(self, system) -> float:
+        """Pore volume of the sample (m^3): wall box minus grains (continuous, as the DEM sees it; the lattice's
+        pore-node count jumps by a whole layer when a wall crosses one: +5 % on a 38-node face)."""
+        w = np.asarray(system.walls.positions(), np.float64)
+        return float(np.prod(w[1::2] - w[0::2])) - self.v_grains
 
     # ------------------------------------------------------------------ coupling
     def __call__(self, system):
@@ -349,7 +361,7 @@ class LBMHydraulics:
         fluid = solid < 0
         n = self.system.n
         vw = float(np.sum(phi[fluid], dtype=np.float64))
-        S_r = min(max(vw / max(int(np.count_nonzero(fluid)), 1), 0.0), 1.0)
+        S_r = min(max(vw * self.dx ** 3 / self.void_volume(self.system), 0.0), 1.0)
         cl = M.clusters(phi, solid, p, n_grains=n, periodic=(False, False, False), min_volume=2.0)
         s_lu = M.suction(cl["water_volume"], cl["p_water"], cl["p_air"])
         s = self.units.pressure_si(s_lu) if math.isfinite(s_lu) else 0.0
