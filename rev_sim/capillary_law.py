@@ -243,7 +243,7 @@ class PendularLaw:
                  table: CapillaryTable | None = None):
         require(math.isfinite(S_r) and 0 < S_r <= PENDULAR_SR_MAX, "capillary.S_r", S_r,
                 f"a degree of saturation in (0, {PENDULAR_SR_MAX:g}] for the pendular law (above, bridges merge into "
-                "funicular clusters: use the LBM-coupled engine)")
+                "funicular clusters: use hydraulics = 'lbm', rev_sim.triaxial_lbm)")
         require(math.isfinite(theta_deg) and 0 <= theta_deg < 90, "capillary.theta", theta_deg,
                 "a contact angle in [0, 90) degrees")
         require(math.isfinite(gamma) and gamma > 0, "capillary.gamma", gamma, "a surface tension > 0 (N/m)")

@@ -4,8 +4,11 @@
   inter-particle friction 30 deg): peak and critical-state friction angles vs published linear-contact DEM
   results (docs/triaxial.md), dense dilates, loose contracts, quasi-static (I < 1e-3), lateral stress held.
 * ``triaxial-wet``: the same test on a dense packing dry and at several S_r with the fixed pendular capillary
-  law (``rev_sim.capillary_law``): the deviatoric peak rises above the dry one (thesis figure 7.1), c_app(S_r)
-  against Bishop's chi s tan(phi') with chi = S_r and chi s = p_cap.
+  law (``rev_sim.capillary_law``) and, on a smaller packing, with the LBM-coupled capillarity
+  (``rev_sim.triaxial_lbm``) from funicular to near saturation: the deviatoric stress rises above the dry one at
+  intermediate S_r and falls back toward it near saturation (thesis figure 7.1), c_app(S_r) against Bishop's
+  chi s tan(phi') with chi = S_r and chi s = p_cap.
+* bench ``triaxial-lbm``: time of one LBM-coupled test and the share of each part.
 """
 
 from __future__ import annotations
@@ -124,7 +127,7 @@ def _wet_sizes(ctx: CaseContext) -> dict:
     if ctx.size == "ci":
         z = {"n": int(ctx.options.get("grains") or 300), "inertial": 5e-4, "eps": 0.10, "records": 25,
              "sr": "0,0.02,0.05,0.1", "lbm_n": 150, "lbm_sr": "0.3,0.6,0.9", "npd": 10.0, "lbm_records": 20,
-             "init_steps": 2000, "relax_steps": 40}
+             "init_steps": 1500, "relax_steps": 40}
     else:
         z = {"n": int(ctx.options.get("grains") or 3750), "inertial": 2e-4, "eps": 0.15, "records": 60,
              "sr": "0,0.01,0.02,0.05,0.1,0.2", "lbm_n": 1000, "lbm_sr": "0.25,0.45,0.7,0.9", "npd": 14.0,
@@ -154,10 +157,8 @@ def _wet_pendular(ctx: CaseContext) -> None:
 
     import numpy as np
 
-    from rev_sim.dem.validation import _data_ok
     from rev_sim.strength import strength_of, wet_strength, wet_test
-    from rev_sim.triaxial import clone_sample, record_of, sweep_case_id, triaxial_sample, wet_triaxial
-    from rev_sim.triaxial_plots import entries_from_paths, figure_campaign
+    from rev_sim.triaxial import clone_sample, triaxial_sample, wet_triaxial
 
     z = _wet_sizes(ctx)
     sig3s = [float(v) * 1e3 for v in str(ctx.options.get("confining") or "10").split(",")]
@@ -224,56 +225,68 @@ def _wet_pendular(ctx: CaseContext) -> None:
     ctx.check("consolidation_converged", all(p.info.get("consolidation_converged", False) for p in paths.values()))
     ctx.note("pendular law part: the fall of q back toward the dry value near saturation (thesis figure 7.1, "
              "w = 27.32 %) needs the funicular/capillary regimes: the lbm_* metrics and checks (LBM-coupled part)")
+    _wet_outputs(ctx, paths, "triaxial_wet",
+                 f"wet drained triaxial, fixed pendular law (Young-Laplace, theta = {theta:g} deg), {z['n']} "
+                 f"grains, dense, sigma_3 = {', '.join(f'{s / 1e3:g}' for s in sig3s)} kPa; dry phi'_peak "
+                 f"{ws.phi_dry_peak:.1f} deg")
+
+
+def _wet_outputs(ctx: CaseContext, paths: dict, stem: str, title: str) -> None:
+    """The records of the tests (``stem``.h5, one triaxial record each) and the campaign figure."""
+    from rev_sim.dem.validation import _data_ok
+    from rev_sim.triaxial import record_of, sweep_case_id
+    from rev_sim.triaxial_plots import entries_from_paths, figure_campaign
+
     if _data_ok(ctx):
         from rev_sim import dataset as D
 
-        with D.DatasetWriter(ctx.path("triaxial_wet.h5"), overwrite=True) as wr:
+        with D.DatasetWriter(ctx.path(f"{stem}.h5"), overwrite=True) as wr:
             for (state, s3, sr), p in paths.items():
                 wr.write_case(sweep_case_id(state, s3, sr), record_of(p, state, ctx.seed, ctx.device))
-        ctx.artifact(ctx.path("triaxial_wet.h5"))
-    png = ctx.path(f"triaxial_wet_{ctx.size}.png")
-    figure_campaign(entries_from_paths(paths), png,
-                    f"wet drained triaxial, fixed pendular law (Young-Laplace, theta = {theta:g} deg), {z['n']} "
-                    f"grains, dense, sigma_3 = {', '.join(f'{s / 1e3:g}' for s in sig3s)} kPa; dry phi'_peak "
-                    f"{ws.phi_dry_peak:.1f} deg")
+        ctx.artifact(ctx.path(f"{stem}.h5"))
+    png = ctx.path(f"{stem}_{ctx.size}.png")
+    figure_campaign(entries_from_paths(paths), png, title)
     ctx.artifact(png)
 
 
 def _wet_lbm(ctx: CaseContext) -> None:
-    """The LBM-coupled part: one dense packing (``lbm_grains``) at sigma_3 = 10 kPa, cloned dry and at the
-    ``lbm_saturations`` (funicular to near saturation), capillary forces from the phase-field LBM on the moving
-    sample at constant water volume (theta ``lbm_theta``)."""
+    """The LBM-coupled part: for each sigma_3 of ``confining`` (10 kPa by default) one dense packing
+    (``lbm_grains``), cloned dry and at the ``lbm_saturations`` (funicular to near saturation), capillary forces
+    from the phase-field LBM on the moving sample at constant water volume (theta ``lbm_theta``); the checks and
+    per-S_r metrics at the first sigma_3, the envelopes per S_r when there are several."""
     import time
 
     import numpy as np
 
-    from rev_sim.dem.validation import _data_ok
     from rev_sim.strength import wet_strength, wet_test
-    from rev_sim.triaxial import clone_sample, record_of, sweep_case_id, triaxial_sample, wet_triaxial
-    from rev_sim.triaxial_plots import entries_from_paths, figure_campaign
+    from rev_sim.triaxial import clone_sample, triaxial_sample, wet_triaxial
 
     z = _wet_sizes(ctx)
-    s3 = float(str(ctx.options.get("confining") or "10").split(",")[0]) * 1e3
+    sig3s = [float(v) * 1e3 for v in str(ctx.options.get("confining") or "10").split(",")]
+    s3 = sig3s[0]
     srs = sorted({float(v) for v in str(ctx.options.get("lbm_saturations") or z["lbm_sr"]).split(",")} - {0.0})
     theta = float(ctx.options.get("lbm_theta") or 25.0)
     kw = {"nodes_per_d50": z["npd"], "init_steps": z["init_steps"], "relax_steps": z["relax_steps"],
           "device": ctx.device}
     t0 = time.perf_counter()
-    pk, base = triaxial_sample(z["lbm_n"], "dense", s3, seed=ctx.seed, device=ctx.device)
     paths: dict = {}
     times: dict = {}
-    for sr in [0.0] + srs:
-        t1 = time.perf_counter()
-        p = wet_triaxial(clone_sample(base), s3, sr, z["eps"], hydraulics="lbm" if sr > 0 else "dry",
-                         theta_deg=theta, law_kw=kw, inertial=z["inertial"], n_records=z["lbm_records"])
-        p.info["porosity_prepared"] = float(pk.porosity)
-        paths[("dense", s3, sr)] = p
-        times[sr] = time.perf_counter() - t1
+    for sig in sig3s:
+        prep = float(ctx.options.get("prepare") or 0) * 1e3 or sig
+        pk, base = triaxial_sample(z["lbm_n"], "dense", prep, seed=ctx.seed, device=ctx.device)
+        for sr in [0.0] + srs:
+            t1 = time.perf_counter()
+            p = wet_triaxial(clone_sample(base), sig, sr, z["eps"], hydraulics="lbm" if sr > 0 else "dry",
+                             theta_deg=theta, law_kw=kw, inertial=z["inertial"], n_records=z["lbm_records"])
+            p.info["porosity_prepared"] = float(pk.porosity)
+            paths[("dense", sig, sr)] = p
+            if sig == s3:
+                times[sr] = time.perf_counter() - t1
     ctx.metric("lbm_wall_s_tests", time.perf_counter() - t0, None, "s")
-    ws = wet_strength([wet_test(p, S_r=sr, sigma3=s3, cs_from=CS_FROM) for (_, _, sr), p in paths.items()])
-    q = {sr: float(np.max(p.q)) for (_, _, sr), p in paths.items()}
+    ws = wet_strength([wet_test(p, S_r=sr, sigma3=sig, cs_from=CS_FROM) for (_, sig, sr), p in paths.items()])
+    q = {sr: float(np.max(p.q)) for (_, sig, sr), p in paths.items() if sig == s3}
     # the mean deviator over the second half of the strain: less noisy than the peak of a small sample
-    qm = {sr: float(np.mean(p.q[p.eps_a >= 0.5 * z["eps"]])) for (_, _, sr), p in paths.items()}
+    qm = {sr: float(np.mean(p.q[p.eps_a >= 0.5 * z["eps"]])) for (_, sig, sr), p in paths.items() if sig == s3}
     ctx.metric("lbm_grains", z["lbm_n"], None, "")
     ctx.metric("lbm_nodes_per_d50", z["npd"], None, "")
     ctx.metric("lbm_q_peak_dry", q[0.0], None, "Pa")
@@ -302,6 +315,10 @@ def _wet_lbm(ctx: CaseContext) -> None:
         ctx.metric(f"lbm_updates_{tag}", w["n_updates"], None, "")
         ctx.metric(f"lbm_volume_drift_{tag}", w["volume_drift_max"], None, "", tol=1e-3)
         ctx.metric(f"lbm_time_per_test_{tag}", times[sr], None, "s")
+    if len(sig3s) > 1:
+        for r in ws.rows:
+            ctx.metric(f"lbm_envelope_phi_peak_Sr{r.S_r:g}", r.phi_env_peak, None, "deg")
+            ctx.metric(f"lbm_envelope_c_peak_Sr{r.S_r:g}", r.c_env_peak, None, "Pa")
     inter = [sr for sr in srs if sr < 0.8]
     near = [sr for sr in srs if sr >= 0.8]
     # thesis figure 7.1: q above the dry curve at intermediate water contents, back toward it near saturation
@@ -313,21 +330,13 @@ def _wet_lbm(ctx: CaseContext) -> None:
                   all(qm[sr] - qm[0.0] < 0.5 * (top - qm[0.0]) for sr in near))
     su = [float(paths[("dense", s3, sr)].suction[0]) for sr in srs]
     ctx.check("lbm_suction_falls_with_S_r", all(a > b for a, b in zip(su, su[1:])))
-    ctx.check("lbm_p_cap_positive_when_wet", all(float(np.min(paths[("dense", s3, sr)].p_cap)) > 0 for sr in srs))
+    ctx.check("lbm_p_cap_positive_when_wet",
+              all(float(np.min(p.p_cap)) > 0 for (_, _, sr), p in paths.items() if sr > 0))
     ctx.check("lbm_consolidation_converged",
               all(p.info.get("consolidation_converged", False) for p in paths.values()))
-    if _data_ok(ctx):
-        from rev_sim import dataset as D
-
-        with D.DatasetWriter(ctx.path("triaxial_wet_lbm.h5"), overwrite=True) as wr:
-            for (state, s, sr), p in paths.items():
-                wr.write_case(sweep_case_id(state, s, sr), record_of(p, state, ctx.seed, ctx.device))
-        ctx.artifact(ctx.path("triaxial_wet_lbm.h5"))
-    png = ctx.path(f"triaxial_wet_lbm_{ctx.size}.png")
-    figure_campaign(entries_from_paths(paths), png,
-                    f"wet drained triaxial, LBM-coupled capillarity (theta = {theta:g} deg, {z['npd']:g} nodes per "
-                    f"D50), {z['lbm_n']} grains, dense, sigma_3 = {s3 / 1e3:g} kPa")
-    ctx.artifact(png)
+    _wet_outputs(ctx, paths, "triaxial_wet_lbm",
+                 f"wet drained triaxial, LBM-coupled capillarity (theta = {theta:g} deg, {z['npd']:g} nodes per "
+                 f"D50), {z['lbm_n']} grains, dense, sigma_3 = {', '.join(f'{v / 1e3:g}' for v in sig3s)} kPa")
 
 
 def bench_triaxial_lbm(ctx: CaseContext) -> None:

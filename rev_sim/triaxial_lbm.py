@@ -64,7 +64,7 @@ from rev2dike.errors import InstabilityError, require
 
 WALLS = ("x-", "x+", "y-", "y+", "z-", "z+")
 RHO_WATER = 1000.0
-WALL_SHIFT_FRACTION = 0.02   # largest water-volume change of one sub-shift after a wall move, of the minority phase
+WALL_SHIFT_FRACTION = 0.05   # largest water-volume change of one sub-shift after a wall move, of the minority phase
 
 
 def wall_mask(shape, lo_lu, hi_lu) -> np.ndarray:
@@ -81,6 +81,11 @@ def wall_mask(shape, lo_lu, hi_lu) -> np.ndarray:
         code = np.broadcast_to(code, shape)
         np.copyto(out, code, where=code >= 0)
     return out
+
+
+def _layers(lo_lu, hi_lu) -> tuple:
+    """The first and last fluid node layer along each axis (the wall mask changes only when these do)."""
+    return tuple(int(math.ceil(v)) for v in lo_lu) + tuple(int(math.floor(v)) for v in hi_lu)
 
 
 def interior(lo_lu, hi_lu, shape) -> tuple[slice, slice, slice]:
@@ -223,7 +228,7 @@ class LBMHydraulics:
         x_lu = (system.positions() - self.origin) / self.dx
         lo, hi = self._box_lu(w)
         static = wall_mask(self.shape, lo, hi)
-        self._static = static
+        self._layers = _layers(lo, hi)
         self.wall_flips = 0
         theta = np.concatenate([np.full(system.n, self.theta_deg), np.full(6, self.wall_theta_deg)])
         self.sim = PhaseFieldLBM(self.shape, self.units.params, device=self.device, centres=x_lu, radii=self.r_lu,
@@ -281,12 +286,13 @@ class LBMHydraulics:
                                    "raise LBMHydraulics(margin=...) or lower eps_a_max")
         try:
             t = time.perf_counter()
-            static = wall_mask(self.shape, lo, hi)
-            if np.array_equal(static, self._static):
+            key = _layers(lo, hi)
+            if key == self._layers:
                 # grains only: the water they swept goes back on the interfaces near them
                 sim.set_solids(centres=x_lu, conserve_water=True)
             else:
-                self._move_walls(x_lu, static)
+                self._move_walls(x_lu, wall_mask(self.shape, lo, hi))
+                self._layers = key
             self.timers["mask"] += time.perf_counter() - t
             t = time.perf_counter()
             sim.step(self.relax_steps)
@@ -315,7 +321,6 @@ class LBMHydraulics:
 
         sim = self.sim
         sim.set_solids(centres=x_lu, static_solid=static, conserve_water=False)
-        self._static = static
         self.wall_flips += 1
         for _ in range(400):
             d = sim.diagnostics()
