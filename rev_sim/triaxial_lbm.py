@@ -220,7 +220,7 @@ class LBMHydraulics:
         m = self.margin or int(math.ceil(0.08 * float(L_lu.max()))) + 3
         self.margin_used = m
         # walls half-way between nodes (node i is the cell [i - 1/2, i + 1/2]): the fluid-node count is the pore
-        # volume without the extra layer a wall on a node row would add (+3 % at 37 nodes per side)
+        # volume without the extra layer a wall on a node row would add (+11 % on a 60-grain sample)
         self.origin = w[0::2] - (m + 0.5) * self.dx
         self.shape = tuple(int(math.ceil(n)) + 2 * m + 1 for n in L_lu)
         self.units = self._params()
