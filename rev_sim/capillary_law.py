@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from rev2dike.errors import InputError, require
+from rev2dike.errors import require
 from rev_sim.dem.kernels import min_image
 
 f64 = wp.float64

@@ -322,12 +322,12 @@ class LBMHydraulics:
         sim = self.sim
         sim.set_solids(centres=x_lu, static_solid=static, conserve_water=False)
         self.wall_flips += 1
+        n_f = float(np.count_nonzero(sim.solid.numpy() < 0))   # the mask does not change in the sub-shifts
         for _ in range(400):
             d = sim.diagnostics()
             left = self.v0 - d["water_volume"]
             if abs(left) <= 1e-6 * self.v0:
                 break
-            n_f = float(np.count_nonzero(sim.solid.numpy() < 0))
             minority = max(min(d["water_volume"], n_f - d["water_volume"]), 1.0)
             dv = math.copysign(min(abs(left), WALL_SHIFT_FRACTION * minority), left)
             apply_to_solver(sim, dv, sub_relax=20, max_frac=min(1.0, WALL_SHIFT_FRACTION * minority
