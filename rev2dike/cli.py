@@ -66,6 +66,32 @@ def _pct(text: str) -> str:
     return text.replace("%", "%%")
 
 
+DEVICE_RULE = "default: the global --device, else env REV2DIKE_DEVICE, else auto = cuda:0 if Warp sees a GPU, else cpu"
+
+
+def add_device_option(p: argparse.ArgumentParser, extra: str = "", default=None) -> None:
+    """A command's own ``--device`` (dest ``case_device``, default None = not given): it wins over the global
+    ``--device``; :func:`command_device` applies the rule. ``extra`` (already %-escaped) ends the help."""
+    p.add_argument("--device", dest="case_device", metavar="DEVICE", default=default,
+                   help=f"Warp device: auto, cpu, cuda, cuda:N ({DEVICE_RULE}){extra}")
+
+
+def requested_command_device(args, *fallbacks: str | None) -> str:
+    """The device a command asks for, unresolved: its own ``--device``, else the global ``--device``, else
+    ``fallbacks`` (e.g. a spec file's device), else env ``REV2DIKE_DEVICE``, else ``auto``."""
+    from rev2dike.provenance import requested_device
+
+    return requested_device(getattr(args, "case_device", None), getattr(args, "device", None), *fallbacks)
+
+
+def command_device(args, *fallbacks: str | None) -> str:
+    """The Warp device a command runs on: :func:`requested_command_device` resolved by
+    :func:`rev2dike.provenance.resolve_device` (``auto`` -> ``cuda:0`` when Warp sees a GPU, else ``cpu``)."""
+    from rev2dike.provenance import resolve_device
+
+    return resolve_device(requested_command_device(args, *fallbacks))
+
+
 def _add_case_commands(sub, kind: str) -> None:
     from rev2dike.registry import cases_of
 
@@ -75,8 +101,7 @@ def _add_case_commands(sub, kind: str) -> None:
         sub.add_argument("--size", default="ci", help="size of --all runs (default ci)")
         sub.add_argument("--json", metavar="FILE", help="write all results as a JSON list")
         sub.add_argument("--out", metavar="DIR", default="results/validate", help="plots and files (default results/validate)")
-        sub.add_argument("--device", dest="case_device", metavar="DEVICE", default=None,
-                         help="Warp device (same as the global --device)")
+        add_device_option(sub)
     csub = sub.add_subparsers(dest="case", metavar="CASE", parser_class=Parser)
     for name, c in sorted(cases.items()):
         p = csub.add_parser(name, help=_pct(c.summary), description=c.summary)
@@ -84,8 +109,8 @@ def _add_case_commands(sub, kind: str) -> None:
         p.add_argument("--json", metavar="FILE", help="write the result (the common output contract)")
         p.add_argument("--out", metavar="DIR", default=f"results/{kind}/{name}", help="plots and files")
         p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-        p.add_argument("--device", dest="case_device", metavar="DEVICE", default=None,
-                       help="Warp device (same as the global --device)")
+        # SUPPRESS: not given here keeps `validate --device D CASE` (a case parser's default would overwrite it)
+        add_device_option(p, default=argparse.SUPPRESS)
         p.add_argument("--record", action="store_true",
                        help=f"also write the plot under docs/figures and a row into docs/{'validation' if kind == 'validate' else 'benchmarks'}.md")
         for o in c.options:
@@ -102,8 +127,10 @@ def build_parser() -> Parser:
     from rev2dike.provenance import git_hash
 
     p.add_argument("--version", action="version", version=f"rev2dike {__version__} (git {git_hash()})")
-    p.add_argument("--device", default=None,
-                   help="Warp device: auto (cuda when present, default), cpu, cuda, cuda:N; env REV2DIKE_DEVICE")
+    p.add_argument("--device", default=None, metavar="DEVICE",
+                   help="Warp device of every command: auto (the default: cuda:0 when Warp sees a GPU, else cpu), "
+                        "cpu, cuda, cuda:N; a command's own --device wins over it; when neither is given, env "
+                        "REV2DIKE_DEVICE, else auto")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
     p.add_argument("--log-file", metavar="FILE", help="also write the log to FILE")
@@ -131,13 +158,13 @@ def _setup_logging(args) -> None:
 
 def _run_cases(args, kind: str, argv: list[str]) -> int:
     from rev2dike.contract import format_table, record_row, run_case
-    from rev2dike.provenance import ROOT, resolve_device
+    from rev2dike.provenance import ROOT
     from rev2dike.registry import cases_of
 
     if getattr(args, "_case", None) is None and not (kind == "validate" and args.all):
         names = ", ".join(sorted(cases_of(kind))) or "(none registered yet)"
         raise InputError("CASE", None, f"one of: {names}" + (" or --all" if kind == "validate" else ""))
-    device = resolve_device(getattr(args, "case_device", None) or args.device)
+    device = command_device(args)
     if getattr(args, "_case", None) is not None:
         c = args._case
         opts = {k[4:]: v for k, v in vars(args).items() if k.startswith("opt_")}

@@ -46,22 +46,49 @@ def host_cpu() -> str:
     return f"{name} ({os.cpu_count()} cores)"
 
 
-def resolve_device(requested: str | None = "auto") -> str:
-    """Warp device string: ``auto`` picks ``cuda:0`` when Warp sees a GPU, else ``cpu``.
+DEVICE_ENV = "REV2DIKE_DEVICE"
 
-    The environment variable ``REV2DIKE_DEVICE`` sets the default of ``--device``.
+
+def requested_device(*given: str | None) -> str:
+    """The device asked for, not yet resolved: the first of ``given`` that is set (the sub-command's ``--device``,
+    then the global one, ...), else the environment variable ``REV2DIKE_DEVICE``, else ``"auto"``.
+
+    This is the one rule of every command that takes a device; :func:`resolve_device` turns the result into a Warp
+    device string."""
+    for g in (*given, os.environ.get(DEVICE_ENV)):
+        if g is not None and g.strip():
+            return g.strip()
+    return "auto"
+
+
+def check_device(requested: str) -> str:
+    """``requested`` if it is one of ``auto``, ``cpu``, ``cuda``, ``cuda:N`` (no GPU needed), else InputError."""
+    from rev2dike.errors import InputError
+
+    req = requested.strip()
+    if not (req in ("auto", "cpu", "cuda") or (req.startswith("cuda:") and req[5:].isdigit())):
+        raise InputError("--device", req, "one of auto, cpu, cuda, cuda:N")
+    return req
+
+
+def cuda_device_count() -> int:
+    """Number of CUDA devices that Warp sees (0 on a machine without GPU)."""
+    return init_warp().get_cuda_device_count()
+
+
+def resolve_device(requested: str | None = "auto") -> str:
+    """Warp device string: ``auto`` picks ``cuda:0`` when Warp sees a GPU, else ``cpu``; ``cuda`` is ``cuda:0``;
+    ``cuda:N`` must exist.
+
+    ``None`` (or empty) falls back to the environment variable ``REV2DIKE_DEVICE``, then ``auto``
+    (:func:`requested_device`).
     """
     from rev2dike.errors import InputError
 
-    req = (requested or os.environ.get("REV2DIKE_DEVICE") or "auto").strip()
+    req = check_device(requested_device(requested))
     if req == "cpu":
         return "cpu"
-    if not (req == "auto" or req == "cuda" or (req.startswith("cuda:") and req[5:].isdigit())):
-        raise InputError("--device", req, "one of auto, cpu, cuda, cuda:N")
-    import warp as wp
-
-    init_warp()
-    n = wp.get_cuda_device_count()
+    n = cuda_device_count()
     if req == "auto":
         return "cuda:0" if n > 0 else "cpu"
     idx = 0 if req == "cuda" else int(req[5:])

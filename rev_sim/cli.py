@@ -5,7 +5,7 @@ from __future__ import annotations
 from contextlib import contextmanager
 from pathlib import Path
 
-from rev2dike.cli import Parser
+from rev2dike.cli import Parser, add_device_option
 
 
 def register_rev(p) -> None:
@@ -19,7 +19,7 @@ def register_rev(p) -> None:
     r.add_argument("scene", help="scene file (TOML)")
     r.add_argument("--out", required=True, metavar="FILE", help="dataset (HDF5) to append the case to")
     r.add_argument("--case-id", metavar="ID", help="case id (default: scene.name)")
-    r.add_argument("--device", default="cpu", help="Warp device (cpu, cuda:0, auto)")
+    add_device_option(r)
     r.add_argument("--overwrite", action="store_true", help="start a new file instead of appending")
     r.add_argument("--vtk", metavar="DIR", help="snapshot folder (with output.vtk = true in the scene)")
     r.add_argument("--check", action="store_true", help="only validate the scene and print its plan")
@@ -40,7 +40,8 @@ def register_rev(p) -> None:
                                    "Spec keys: docs/triaxial.md.")
     t.add_argument("spec", help="TOML file with a [triaxial] table (grains, confining_kPa, saturations, ...)")
     t.add_argument("--out", required=True, metavar="FILE", help="dataset (HDF5) to write")
-    t.add_argument("--device", default=None, help="Warp device (cpu, cuda:0); default: the spec's")
+    add_device_option(t, "; a device key of the spec's [triaxial] table comes after the command line, before "
+                         "REV2DIKE_DEVICE")
     t.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     t.set_defaults(func=_rev_triaxial)
 
@@ -52,10 +53,10 @@ def _rev_run(args) -> int:
     if args.check:
         print(f"{args.scene}: valid; lattice {sc.shape}, {len(sc.radii)} grains, plan {sc.plan()}")
         return 0
-    from rev2dike.provenance import resolve_device
+    from rev2dike.cli import command_device
     from rev_sim.engine import run_scene
 
-    dev = resolve_device(args.device)
+    dev = command_device(args)
     res = run_scene(sc, out=args.out, device=dev, case_id=args.case_id, overwrite=args.overwrite,
                     snapshot_dir=args.vtk)
     print(f"{args.out}: case {args.case_id or sc.name}: {len(res.states)} states in {res.wall_s:.1f} s on {dev}, "
@@ -131,7 +132,22 @@ def plot_rev(ds, png: Path) -> Path:
     return png
 
 
+def _spec_device(text: str) -> str | None:
+    """The ``device`` key of a triaxial spec's [triaxial] table, None when it has none (or is not valid TOML:
+    run_sweep reports that)."""
+    import tomllib
+
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return None
+    t = d.get("triaxial", d)
+    dev = t.get("device") if isinstance(t, dict) else None
+    return dev if isinstance(dev, str) else None
+
+
 def _rev_triaxial(args) -> int:
+    from rev2dike.cli import command_device
     from rev2dike.errors import InputError
     from rev_sim.triaxial import run_sweep
 
@@ -140,7 +156,9 @@ def _rev_triaxial(args) -> int:
         raise InputError("spec", str(spec), "an existing TOML file with a [triaxial] table")
     if Path(args.out).exists() and not args.overwrite:
         raise InputError("--out", args.out, "a new file, or --overwrite to replace it (nothing was written)")
-    run_sweep(spec.read_text(), args.out, device=args.device, progress=True, log=lambda m: print(m, flush=True))
+    text = spec.read_text()
+    dev = command_device(args, _spec_device(text))
+    run_sweep(text, args.out, device=dev, progress=True, log=lambda m: print(m, flush=True))
     print(f"{args.out}: written; plot with: rev2dike rev plot {args.out}")
     return 0
 
@@ -176,8 +194,8 @@ def register_dataset(p) -> None:
                                    "farms the cases over the other ranks (mpi4py.futures), one GPU per rank.")
     g.add_argument("campaign", help="campaign file (TOML, docs/campaign.md)")
     g.add_argument("--out", metavar="FILE", help="dataset (HDF5) to write (required unless --dry-run)")
-    g.add_argument("--device", default="cpu", metavar="DEVICE",
-                   help="Warp device (cpu, cuda, cuda:N, auto); under MPI with cuda each rank takes cuda:{rank %% n_gpus}")
+    add_device_option(g, "; under MPI with cuda each rank takes cuda:{rank %% n_gpus}; --dry-run estimates for "
+                         "the resolved device (an explicit cuda needs no GPU there)")
     g.add_argument("--resume", action="store_true", help="continue an existing output: skip ok cases, retry failed ones")
     g.add_argument("--overwrite", action="store_true", help="replace an existing output (at the first committed case)")
     g.add_argument("--dry-run", action="store_true", help="print the expanded cases, cost and memory; run nothing")
@@ -199,8 +217,10 @@ def register_dataset(p) -> None:
 
 
 def _generate(args) -> int:
+    from rev2dike.cli import requested_command_device
     from rev_sim import campaign as C
 
+    args.device = requested_command_device(args)  # the rule; resolved below (rank 0) or per rank under MPI
     n_ranks = C.mpi_size()
     if n_ranks > 1 and not args.dry_run:
         from mpi4py import MPI
@@ -219,13 +239,22 @@ def _generate(args) -> int:
     else:
         camp, cases = _generate_checks(args, C)
         if args.dry_run:
-            print(C.dry_run_text(camp, cases, args.device if args.device != "auto" else "cpu", args.mlups))
+            print(C.dry_run_text(camp, cases, dry_run_device(args.device), args.mlups))
             return 0
     rep = C.run_campaign(camp, args.out, device=args.device, resume=args.resume, overwrite=args.overwrite,
                          cases=cases, max_cases=args.max_cases)
     print(f"{args.out}: {len(rep.ok)} ok, {len(rep.failed)} failed, {len(rep.skipped)} skipped (already done) "
           f"of {rep.total} cases in {rep.wall_s:.1f} s on {rep.ranks} rank(s)")
     return 3 if rep.failed else 0
+
+
+def dry_run_device(requested: str) -> str:
+    """The device a dry run estimates for: ``auto`` resolved (cuda:0 when Warp sees a GPU, else cpu), an explicit
+    device as given (planning a cuda campaign needs no GPU)."""
+    from rev2dike.provenance import check_device, resolve_device
+
+    req = check_device(requested)
+    return resolve_device(req) if req == "auto" else req
 
 
 def _generate_checks(args, C):
@@ -241,10 +270,9 @@ def _generate_checks(args, C):
             require(args.resume or args.overwrite, "--out", args.out,
                     "a new file, or --resume (continue this campaign) or --overwrite (start again)",
                     "the file exists; nothing was changed")
-        if args.device not in ("cpu",):
-            from rev2dike.provenance import resolve_device
+        from rev2dike.provenance import resolve_device
 
-            args.device = resolve_device(args.device)
+        args.device = resolve_device(args.device)  # rank 0; under MPI a cuda device becomes cuda:{rank % n} per rank
     if args.max_cases is not None:
         require(args.max_cases >= 1, "--max-cases", args.max_cases, "an integer >= 1")
     return camp, cases

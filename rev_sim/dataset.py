@@ -79,7 +79,13 @@ OPTIONAL_FIELDS: dict[str, tuple[tuple[int, ...], str, str, str]] = {
     "p_cap_dw": ((), "f", "Pa", "Duriez-Wan analytical mean capillary stress tr(sigma_cap_dw)/3 (Eq. 1.48)"),
     "sigma_cap_dw": ((3, 3), "f", "Pa", "Duriez-Wan analytical capillary stress (Eqs. 1.48-1.49), attractive > 0 "
                      "(the sign of sigma_cap)"),
+    # at-rest evidence of each state (issue #18; rev_sim.engine.REVEngine._relax_and_measure)
+    "umax_lu": ((), "f", "lu", "largest |u| on the lattice when the state was recorded (lattice units)"),
+    "suction_change": ((), "f", "-", "relative change of the suction over the last relaxation window"),
+    "p_cap_change": ((), "f", "-", "relative change of p_cap over the last relaxation window"),
+    "at_rest": ((), "i", "-", "1: the state met the at-rest criteria (lbm.rest_tol, lbm.rest_umax), 0: not"),
 }
+AT_REST_FIELDS = ("umax_lu", "suction_change", "p_cap_change", "at_rest")
 DERIVED_FIELDS = {
     "s_star": ((), "f", "-", "dimensionless suction s D50 / gamma"),
     "p_cap_star": ((), "f", "-", "dimensionless capillary stress p_cap D50 / gamma"),
@@ -165,6 +171,16 @@ class CaseRecord:
     extra: dict = field(default_factory=dict)
     p_cap_dw: np.ndarray | None = None       # optional (OPTIONAL_FIELDS): Duriez-Wan, Eq. 1.48
     sigma_cap_dw: np.ndarray | None = None
+    umax_lu: np.ndarray | None = None        # optional: at-rest evidence (AT_REST_FIELDS)
+    suction_change: np.ndarray | None = None
+    p_cap_change: np.ndarray | None = None
+    at_rest: np.ndarray | None = None
+
+    def rest_mask(self) -> np.ndarray:
+        """True for the states at rest; every state of a file written before the at-rest fields (no evidence)."""
+        if self.at_rest is None:
+            return np.ones(len(self), bool)
+        return np.asarray(self.at_rest).astype(bool)
 
     def __len__(self) -> int:
         return int(np.asarray(self.S_r).shape[0])
@@ -397,6 +413,9 @@ def _problems_of_case(cid: str, g_or_rec, *, from_file: bool) -> list[str]:
         oarr, No = _check_fields(cid, get, opt, P)
         if No is not None and No != N:
             P.append(f"case {cid}: optional fields {sorted(opt)} have {No} states: expected {N}")
+        elif "at_rest" in oarr and not np.all(np.isin(oarr["at_rest"], (0, 1))):
+            P.append(f"case {cid}: field at_rest holds {sorted(set(np.unique(oarr['at_rest']).tolist()))}: "
+                     f"expected 0 or 1")
         elif "p_cap_dw" in oarr and "sigma_cap_dw" in oarr:
             r = np.abs(np.trace(oarr["sigma_cap_dw"], axis1=1, axis2=2) / 3.0 - oarr["p_cap_dw"])
             if np.any(r > 1e-6 * max(float(np.abs(oarr["sigma_cap_dw"]).max(initial=0.0)), 1.0)):
@@ -612,7 +631,7 @@ class DatasetWriter:
         for name, (tail, kind, unit, desc) in OPTIONAL_FIELDS.items():
             a = getattr(rec, name, None)
             if a is not None:
-                ds = g.create_dataset(name, data=np.asarray(a, dtype=np.float64))
+                ds = g.create_dataset(name, data=np.asarray(a, dtype=np.float64 if kind == "f" else np.int8))
                 ds.attrs["unit"], ds.attrs["description"] = unit, desc
         if rec.S_r is not None:  # also for a failed case of 0 states (the validator requires both)
             for name, src in (("s_star", "suction"), ("p_cap_star", "p_cap")):

@@ -78,6 +78,12 @@ class State:
     p_cap_forces: float = 0.0        # Pa, tr of the moment-form capillary stress / 3 (moving grains)
     p_cap_dw: float = float("nan")   # Pa, Duriez-Wan analytical p_cap (Eq. 1.48; rev_sim.duriez_wan), NaN: off
     sigma_cap_dw: np.ndarray | None = None
+    # at-rest evidence (issue #18; None: not measured, e.g. a dry DEM state): largest |u| (lu), relative change of
+    # suction and p_cap over the last relaxation window, and the verdict (lbm.rest_tol, lbm.rest_umax)
+    umax_lu: float | None = None
+    suction_change: float | None = None
+    p_cap_change: float | None = None
+    at_rest: bool | None = None
 
 
 @dataclass
@@ -125,6 +131,10 @@ class RunResult:
             theta_drying=sc.theta_drying, theta_wetting=sc.theta_wetting, scene_toml=sc.text, seed=sc.seed,
             device=getattr(self, "device", ""), wall_s=self.wall_s, status=self.status, diagnosis=self.diagnosis,
             code_version=code_version())
+        if N and all(s.at_rest is not None for s in st):        # at-rest evidence (rev_sim.dataset.AT_REST_FIELDS)
+            rec.umax_lu, rec.suction_change, rec.p_cap_change = (self.array(k).astype(np.float64)
+                                                                 for k in ("umax_lu", "suction_change", "p_cap_change"))
+            rec.at_rest = self.array("at_rest").astype(np.int8)
         if N and all(s.sigma_cap_dw is not None for s in st):   # optional fields (rev_sim.dataset.OPTIONAL_FIELDS)
             rec.p_cap_dw = self.array("p_cap_dw")
             rec.sigma_cap_dw = np.array([s.sigma_cap_dw for s in st])
@@ -171,12 +181,14 @@ class REVEngine:
     scene's ``output.duriez_wan``."""
 
     def __init__(self, scene: Scene, device: str = "cpu", snapshot_dir: str | Path | None = None,
-                 progress_desc: str | None = None, duriez_wan: bool | None = None):
+                 progress_desc: str | None = None, duriez_wan: bool | None = None, diag_dir: str | Path | None = None):
         plan = scene.plan()
         self.duriez_wan = bool(scene.output.get("duriez_wan", True) if duriez_wan is None else duriez_wan)
         self.lbm_steps, self.result_states = 0, []   # LBM steps so far (lbm.max_steps), the states being recorded
         self.scene, self.device, self.plan = scene, device, plan
         self.snapshot_dir = Path(snapshot_dir) if snapshot_dir else None
+        # where an instability's last good state is written (PhaseFieldLBM.locate_failure); default: the VTK dir
+        self.diag_dir = Path(diag_dir) if diag_dir else self.snapshot_dir
         self.desc = progress_desc or scene.name
         from rev_sim.scene import units_of
 
@@ -227,6 +239,7 @@ class REVEngine:
         self.sim = PhaseFieldLBM(self.shape, self.units.params, device=self.device,
                                  centres=self.c_lu if len(self.r_lu) else None,
                                  radii=self.r_lu if len(self.r_lu) else None, theta_deg=sc.theta_drying)
+        self.sim.dump_dir = self.diag_dir
         self.sim.set_phi(self._initial_phi())
         self.solid_np = self.sim.solid_numpy()
         self.void = float(np.count_nonzero(self.solid_np < 0))
@@ -330,7 +343,7 @@ class REVEngine:
         return st
 
     # ------------------------------------------------------------------ processes
-    def _relax(self, steps: int):
+    def _relax(self, steps: int, until_converged: bool = True):
         lb = self.scene.lbm
         # lbm.max_steps: the LBM step budget of the whole run (a cap against runaway scenes): no relaxation starts
         # past it; the states recorded so far are kept, like after an instability
@@ -343,7 +356,8 @@ class REVEngine:
         else:
             ce = min(lb["check_every"], steps)
             rep = self.sim.run_until_converged(max_steps=int(steps), check_every=int(ce), window=3, tol=lb["tol"],
-                                               progress_desc=f"{self.desc} relax")
+                                               progress_desc=f"{self.desc} relax",
+                                               min_steps=0 if until_converged else int(steps))
         self.lbm_steps += int(getattr(rep, "steps", steps))
         return rep
 
@@ -354,8 +368,35 @@ class REVEngine:
         dV = v_target - self.sim.water_volume()
         apply_to_solver(self.sim, dV)
         self.intended = v_target
-        rep = self._relax(relax)
-        out.append(self.measure(proc, kind, rep.steps, rep.converged))
+        out.append(self._relax_and_measure(relax, proc, kind))
+
+    def _relax_and_measure(self, steps: int, proc: int, kind: str) -> State:
+        """Relax (at most ``steps``), then measure the state with its at-rest evidence (issue #18): after the
+        relaxation the state is measured, the LBM runs one more window (3 ``check_every`` steps, the convergence
+        window) and is measured again; it is at rest when suction and p_cap changed by at most ``lbm.rest_tol``
+        (relative to max(|value|, 0.05 gamma/D50)) over that window and the largest |u| is at most
+        ``lbm.rest_umax`` lu. A state not at rest keeps relaxing window by window within ``steps``; the last
+        measure is returned either way, with ``at_rest`` saying which (never written as if at rest)."""
+        lb = self.scene.lbm
+        rep = self._relax(steps)
+        used = int(rep.steps)
+        win = 3 * int(lb["check_every"])
+        sc = self.scene
+        floor = 0.05 * sc.fluid["gamma"] / (sc.D50 if sc.D50 > 0 else sc.dx)
+        a = self.measure(proc, kind, used, rep.converged)
+        while True:
+            r2 = self._relax(win, until_converged=False)
+            used += int(r2.steps)
+            b = self.measure(proc, kind, used, rep.converged)
+            ds = abs(b.suction - a.suction) / max(abs(b.suction), floor)
+            dp = abs(b.p_cap - a.p_cap) / max(abs(b.p_cap), floor)
+            umax = float(self.sim.diagnostics()["umax"])
+            rest = ds <= lb["rest_tol"] and dp <= lb["rest_tol"] and umax <= lb["rest_umax"]
+            if rest or used >= steps:
+                break
+            a = b
+        b.umax_lu, b.suction_change, b.p_cap_change, b.at_rest = umax, float(ds), float(dp), bool(rest)
+        return b
 
     def run(self, progress: bool = True) -> RunResult:
         from rev2dike.progress import progress as bar
@@ -416,9 +457,8 @@ class REVEngine:
                     self.dem.run(pr.steps)
                 out.append(self.measure(i, pr.kind, pr.steps))
                 return
-            rep = self._relax(pr.steps)
             self.intended = self.intended  # relaxation conserves the volume: drift is measured against it
-            out.append(self.measure(i, pr.kind, rep.steps, rep.converged))
+            out.append(self._relax_and_measure(pr.steps, i, pr.kind))
             return
         if self.sim is None:
             raise InputError(f"process[{i}].kind", pr.kind, "equilibrate for a dry scene without water")

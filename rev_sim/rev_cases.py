@@ -290,10 +290,28 @@ CASES: list[Case] = [
          "coupled REV step (LBM + DEM + force exchange + mask rebuild) per second and the share of each part",
          sizes=("ci", "paper"),
          options=(Option("cycles", int, 0, "coupling cycles to time (0: 10 at ci, 20 at paper)"),)),
+    Case("two-sided-contact", "validate", "rev_sim.rev_cases:two_sided_contact",
+         "the 200-grain REV's first failure (gas and liquid pores on the two sides of a near-contact): at rest",
+         sizes=("ci", "paper")),
     Case("rev-swcc", "validate", "rev_sim.rev_cases:rev_swcc",
          "small fixed-grain REV, wetting-drying-wetting loop: drying branch above wetting, chi != S_r",
          sizes=("ci",)),
 ]
+
+
+def two_sided_contact(ctx) -> None:
+    """The window of the 200-grain GPU REV around its first instability (issue #18, docs/rev.md "Two-sided wall
+    nodes"), relaxed from the recorded phi and p: it must stay at rest (|u| < 1e-3 lu, volume to 1e-4).
+    ``ci``: 600 steps, ``paper``: 5,000 (``rev_sim.stability_cases.two_sided_contact``)."""
+    from rev_sim.stability_cases import two_sided_contact as run
+
+    out = run(ctx.size, ctx.device)
+    ctx.metric("umax_end", out.metrics.get("umax_end", float("nan")), reference=0.0, unit="lu", tol=1e-3, kind="abs")
+    ctx.metric("volume_drift", out.metrics.get("volume_drift", float("nan")), reference=0.0, unit="-", tol=1e-4,
+               kind="abs")
+    ctx.check("stable", out.status != "stopped")
+    ctx.check("passed", out.passed)
+    ctx.note(f"{out.result}; lattice {list(out.shape)}, {out.steps} steps")
 
 
 # ---------------------------------------------------------------------- sandcastle (thesis section 5.4)

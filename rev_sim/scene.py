@@ -59,7 +59,7 @@ _ALLOWED = {
     "fluid": {"gamma", "rho_l", "rho_g", "nu_l", "nu_g"},
     "wetting": {"theta_drying", "theta_wetting"},
     "lbm": {"W", "M", "gamma_lu", "rho_ref", "relax_steps", "check_every", "tol", "min_nodes_per_radius", "max_steps",
-            "storage"},
+            "storage", "rest_tol", "rest_umax"},
     "coupling": {"n_ratio", "n", "m", "max_shift", "allow_large_shift"},
     "confinement": {"kind", "stress", "box"},
     "dem": {"gravity", "dt_safety"},
@@ -266,7 +266,9 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
            "tol": _num(lb, "tol", "lbm", 1e-4, lo=0, lo_open=True),
            "max_steps": _num(lb, "max_steps", "lbm", 10**7, lo=1, integer=True),
            "min_nodes_per_radius": _num(lb, "min_nodes_per_radius", "lbm", MIN_NODES_PER_RADIUS, lo=1),
-           "storage": lb.get("storage", "float32")}
+           "storage": lb.get("storage", "float32"),
+           "rest_tol": _num(lb, "rest_tol", "lbm", 1e-2, lo=0, lo_open=True),
+           "rest_umax": _num(lb, "rest_umax", "lbm", 1e-3, lo=0, lo_open=True)}
     require(lbm["storage"] in ("float32", "float16"), "lbm.storage", lbm["storage"],
             "float32 or float16 (populations stored in half precision, arithmetic in float32)")
     require(lbm["W"] < min(shape) / 2, "lbm.W", lbm["W"], f"an interface width below half the box ({min(shape) / 2})")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -175,6 +176,7 @@ SIZES = {
                                     fraction=0.8, relax=20),
                          "paper": dict(shape=(96, 64, 64), R=16.0, gap=1.0, drop=12.8, settle=2000, increments=2,
                                        fraction=0.8, relax=100)},
+    "two_sided_contact": {"ci": dict(steps=600, every=10), "paper": dict(steps=5000, every=10)},
     "full_voxel_moves": {"ci": dict(shape=(40, 24, 24), R=5.0, gap=1.5, drop=4.0, settle=100, moves=8, lbm=2),
                          "paper": dict(shape=(128, 64, 64), R=16.0, gap=1.5, drop=12.8, settle=1000, moves=30,
                                        lbm=4)},
@@ -475,6 +477,56 @@ def full_voxel_moves(size: str = "ci", device: str = "cpu") -> Outcome:
     return _run_case("full_voxel_moves", size, body)
 
 
+# ----------------------------------------------------------------------------------------------- two-sided contact
+TWO_SIDED_FIXTURE = Path(__file__).resolve().parents[1] / "data" / "stability" / "two_sided_contact.npz"
+TWO_SIDED_BORDER = 12   # static-solid border around the window: wider than the largest grain radius (no wrap)
+
+
+def two_sided_solver(device: str = "cpu", fixture: Path | None = None):
+    """The window of the 200-grain GPU REV (campaign-gpu, dem44, theta 25 deg, drying at S_r ~0.2) around the
+    node where it went unstable (issue #18), rebuilt as a solver: the 24^3 window's phi and p (u = 0, equilibrium
+    populations), its 17 grains at their exact lattice positions, a 12-node static-solid border (90 deg). Grains
+    89 and 90 of the REV nearly touch (gap 0.1 lu); the solid nodes at their contact border a gas pore on one side
+    and a liquid pore on the other. Returns (solver, fixture arrays). Fixture: ``data/stability/README.md``."""
+    from rev_sim.units import LatticeParams
+
+    z = np.load(fixture or TWO_SIDED_FIXTURE)
+    B, n = TWO_SIDED_BORDER, z["phi"].shape[0]
+    N = n + 2 * B
+    gam, W, rl, rg, nl, ng, M = (float(x) for x in z["params"])
+    prm = LatticeParams(gamma=gam, W=W, rho_l=rl, rho_g=rg, nu_l=nl, nu_g=ng, M=M)
+    st = np.zeros((N, N, N), np.int32)
+    st[B:B + n, B:B + n, B:B + n] = -1
+    phi = np.zeros((N, N, N), np.float32)
+    phi[B:B + n, B:B + n, B:B + n] = z["phi"]
+    p = np.zeros((N, N, N), np.float32)
+    p[B:B + n, B:B + n, B:B + n] = z["p"]
+    ng_ = len(z["radii"])
+    sim = make_sim((N, N, N), prm, device=device, centres=z["centres"] + B, radii=z["radii"], static_solid=st,
+                   theta_deg=[25.0] * ng_ + [90.0])
+    sim.set_phi(phi, p0=p)
+    return sim, z
+
+
+def two_sided_contact(size: str = "ci", device: str = "cpu") -> Outcome:
+    """A gas pore and a liquid pore on the two sides of a near-contact (the first failure of the 200-grain REV):
+    before the ghost bound (rev_sim.lbm.codegen ``ghost_seen``) the gas node between grains 89 and 90 saw the
+    liquid pore's wetting ghost (phi 0.99 next to phi 0.09) and |u| grew by ~1.25 every two steps to 8.6 lu at
+    step 90. Checks: stable for ``steps``, finite, water volume kept to 1e-4, |u| < 1e-3 lu at the end."""
+
+    def body(out, c):
+        sim, _ = two_sided_solver(device)
+        out.shape = sim.shape
+        v0 = sim.water_volume()
+        _advance(out, sim, c["steps"], c["every"])
+        d = sim.diagnostics()
+        out.metrics.update(umax_end=d["umax"], volume_drift=abs(d["water_volume"] - v0) / v0)
+        out.check("umax_below_1e-3", d["umax"] < 1e-3)
+        out.check("volume_within_1e-4", abs(d["water_volume"] - v0) <= 1e-4 * v0)
+
+    return _run_case("two_sided_contact", size, body)
+
+
 # name -> callable(size, device); the contact-angle case once per angle
 CASES = {
     "density_ratio_1000": density_ratio_1000,
@@ -485,6 +537,7 @@ CASES = {
     "coalescence": coalescence,
     "fast_evaporation": fast_evaporation,
     "full_voxel_moves": full_voxel_moves,
+    "two_sided_contact": two_sided_contact,
 }
 
 

@@ -41,7 +41,7 @@ from pathlib import Path
 
 from rev_sim.lbm.lattice import D3Q19, LATTICES, Lattice
 
-CODEGEN_VERSION = "6"
+CODEGEN_VERSION = "7"
 
 # Regularisation of the interface normal n = grad phi / max(|grad phi|, GRAD_EPS) in the sharpening term lambda n
 # (Eq. 3.11). Where grad phi vanishes by symmetry but phi (1 - phi) does not (the centre of a small drop: W/R is not
@@ -286,10 +286,27 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
     a("        return")
     S.extend(_wrap_lines("    "))
     # phi stencil (D3Q19 neighbourhood, x + c_q)
+    if mode == "A":   # the solid mask first: the ghost bound below and the pull both read it
+        S.extend(_mask_lines("    "))
     a("    ph0 = phi[i, j, k]")
     for q in range(1, Lf.Q):
         ni, nj, nk = _nb(Lf.c[q], +1)
         a(f"    ph{q} = phi[{ni}, {nj}, {nk}]")
+    # the wetting ghost of a solid neighbour, as this node sees it: bounded to what the equilibrium profile
+    # (logit phi linear in the distance, slope 4/W) and the wetting condition allow over the link (Eq. 3.119):
+    # a solid node between two pores holds one ghost, sampled on one side; the other side must not see a
+    # phantom interface sharper than W (issue #18, docs/rev.md "Two-sided wall nodes")
+    a("    pa = wp.clamp(ph0, 0.0, 1.0)")
+    a("    e_ax = wp.exp(4.0 * inv_W)")
+    a(f"    e_dg = wp.exp({_lit(4.0 * 2 ** 0.5)} * inv_W)")
+    for q in range(1, Lf.Q):
+        ni, nj, nk = _nb(Lf.c[q], +1)
+        e = "e_ax" if sum(abs(x) for x in Lf.c[q]) == 1 else "e_dg"
+        if mode == "A":
+            a(f"    if (sm & {1 << Lf.opp[q]}) != 0:")
+        else:
+            a(f"    if solid[{ni}, {nj}, {nk}] >= 0:")
+        a(f"        ph{q} = ghost_seen(ph{q}, pa, {e})")
     # gradient: sum w_q c_q phi_q / cs2 ; group by weight
     for comp, ax in enumerate("xyz"):
         groups = {}
@@ -318,7 +335,6 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
     if mode == "B":
         S.extend(_local_lines(Lf, fin, "f", "    ", st))
     elif mode == "A":
-        S.extend(_mask_lines("    "))
         S.extend(_pull_mask_lines(Lf, fin, "f", "    ", st))
     else:
         S.extend(_pull_lines(Lf, fin, "f", "    ", st))
@@ -431,6 +447,18 @@ _HYDRO_PARAMS = ("               rho_l: float, rho_g: float, nu_l: float, nu_g: 
                  "               beta: float, kappa: float, inv_W: float, tau_g: float, grav: wp.vec3):")
 
 
+_GHOST_FUNC = [
+    "@wp.func",
+    "def ghost_seen(ps: float, a: float, e: float):",
+    '    """phi of a solid neighbour as seen from a fluid node of phi a: logit(ps) clamped to logit(a) +/- ln(e),',
+    '    ln(e) = (4/W) |c_q| (Eq. 3.119 integrated along the link)."""',
+    "    lo = a / (a + (1.0 - a) * e)",
+    "    hi = a * e / (a * e + 1.0 - a)",
+    "    return wp.clamp(ps, lo, hi)",
+    "",
+]
+
+
 def gen_source(phase: str, storage: str = "float32") -> str:
     """The Python/Warp source text of the kernels for phase lattice ``phase`` (D3Q7 or D3Q19) with the populations
     stored as ``storage`` (:data:`STORAGES`; arithmetic in float32 for every storage)."""
@@ -447,6 +475,7 @@ def gen_source(phase: str, storage: str = "float32") -> str:
     a("")
     a('wp.set_module_options({"enable_backward": False})')
     a("")
+    S.extend(_GHOST_FUNC)
     # ---------------------------------------------------------------- phase_stream
     S.extend(_phase_stream_lines(Lg, "phase_stream", local=False, st=st))
     # ---------------------------------------------------------------- hydro_step
@@ -572,6 +601,7 @@ def gen_source_aa(phase: str, max_registers: int | None = None, storage: str = "
     a("")
     a('wp.set_module_options({"enable_backward": False})')
     a("")
+    S.extend(_GHOST_FUNC)
     S.extend(_phase_stream_lines(Lg, "phase_stream", local=False, st=st))
     S.extend(_phase_stream_lines(Lg, "phase_stream_b", local=True, st=st))
     for name, mode in (("hydro_a", "A"), ("hydro_b", "B")):
@@ -611,7 +641,7 @@ def gen_source_aa(phase: str, max_registers: int | None = None, storage: str = "
     a(f"def moments(f: wp.array4d(dtype={dt}), phi: wp.array3d(dtype=wp.float32),")
     a("            solid: wp.array3d(dtype=wp.int32), u_out: wp.array3d(dtype=wp.vec3),")
     a("            rho_out: wp.array3d(dtype=wp.float32), rho_l: float, rho_g: float, beta: float, kappa: float,")
-    a("            grav: wp.vec3):")
+    a("            grav: wp.vec3, inv_W: float):")
     a('    """u = (sum_i c_i f*_i - F/2) / rho (Eq. 3.67 from post-collision populations) and rho on fluid nodes."""')
     S.extend(body[:stop + 1])
     for q in range(Lf.Q):

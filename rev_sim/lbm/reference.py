@@ -6,7 +6,7 @@ Same algorithm as :mod:`rev_sim.lbm.codegen` / :mod:`rev_sim.lbm.kernels`, in fl
 1. g streaming by pull with half-way bounce-back, phi = sum g (Eqs. 3.25, 3.27);
 2. wetting on solid boundary nodes (issue #3: phi_p over the fluid corners at the wall point, the exact integral of
    Eq. 3.119 along the normal over the sample's true distance; see :func:`wetting`);
-3. grad phi, lap phi (Eq. 3.32), mu (Eq. 3.13), F = mu grad phi + rho g, f streaming, u (Eq. 3.67),
+3. grad phi, lap phi (Eq. 3.32; a solid neighbour's phi bounded as the fluid node sees it, :func:`ghost_seen`), mu (Eq. 3.13), F = mu grad phi + rho g, f streaming, u (Eq. 3.67),
    p (Eq. 3.68), BGK collision with F_i (thesis form, see codegen), g collision (Eqs. 3.26, 3.29, 3.31).
 """
 
@@ -161,6 +161,16 @@ def _wetting_legacy(phi: np.ndarray, solid: np.ndarray, nodes, normals, cos_thet
         phi[key] = v
 
 
+def ghost_seen(pn: np.ndarray, phi: np.ndarray, nb_solid: np.ndarray, length: float, W: float) -> np.ndarray:
+    """The neighbour values a fluid node's stencil uses: a solid neighbour's (wetting) phi with its logit bounded to
+    logit(phi) +/- (4/W) |c_q|, the largest change the equilibrium profile and Eq. 3.119 allow over the link."""
+    a = np.clip(phi, 0.0, 1.0)
+    e = math.exp(4.0 * length / W)
+    lo = a / (a + (1.0 - a) * e)
+    hi = a * e / (a * e + 1.0 - a)
+    return np.where(nb_solid, np.clip(pn, lo, hi), pn)
+
+
 def step(state: dict, prm, solid: np.ndarray, nodes, normals, cos_theta: np.ndarray, hs) -> dict:
     """One time step on a state {"f", "g", "phi", "phiu"} (float64 numpy arrays); returns the new state and
     the macroscopic fields p, u, rho on fluid nodes."""
@@ -176,7 +186,7 @@ def step(state: dict, prm, solid: np.ndarray, nodes, normals, cos_theta: np.ndar
     lap = np.zeros(phi.shape)
     for q in range(1, Lf.Q):
         c, w = Lf.c[q], float(Lf.w[q])
-        pn = _nbr(phi, c)
+        pn = ghost_seen(_nbr(phi, c), phi, _nbr(solid, c) >= 0, np.linalg.norm(c), prm.W)
         for a in range(3):
             grad[a] += w * c[a] * pn / cs2f
         lap += 2 * w * (pn - phi) / cs2f

@@ -99,6 +99,9 @@ class PhaseFieldLBM:
     ``time`` counts the steps done.
     """
 
+    locate_failures: bool = True   # run_until_converged: replay a failed check window step by step (issue #18)
+    dump_dir = None                # where locate_failure writes the last good state (None: not written)
+
     def __init__(self, shape: Sequence[int], params: LatticeParams, device: str = "cpu",
                  centres=None, radii=None, static_solid: np.ndarray | None = None,
                  theta_deg: float | Sequence[float] = 90.0, wetting_h: float | None = 0.5, h_min: float = 0.25,
@@ -454,7 +457,8 @@ class PhaseFieldLBM:
         prm = self.params
         self.wp.launch(self.K.moments, dim=self.shape,
                        inputs=[self.f, self.phi, self.solid, self.u, self.rho, prm.rho_l, prm.rho_g, prm.beta,
-                               prm.kappa, self.wp.vec3(*[float(x) for x in prm.gravity])], device=self.device)
+                               prm.kappa, self.wp.vec3(*[float(x) for x in prm.gravity]), 1.0 / prm.W],
+                       device=self.device)
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics(self) -> dict:
@@ -524,6 +528,95 @@ class PhaseFieldLBM:
                                        f"sum phi drifted by {drift:.2e} (> {MASS_DRIFT:g}) from {self._mass0:.6g}")
         return d
 
+    # ------------------------------------------------------------------ failure location (issue #18)
+    _STATE_FIELDS = ("f", "g", "phi", "p", "phiu", "u", "rho")
+
+    def snapshot(self, into: dict | None = None) -> dict:
+        """Device copy of the whole state between :meth:`step` calls (populations in the natural layout, phi, p,
+        phi u, u, rho, the step count and the conservation reference); ``into`` (an earlier snapshot) is
+        overwritten in place instead of allocating."""
+        wp = self.wp
+        if into is None:
+            into = {k: wp.clone(getattr(self, k)) for k in self._STATE_FIELDS}
+        else:
+            for k in self._STATE_FIELDS:
+                wp.copy(into[k], getattr(self, k))
+        into["time"], into["mass0"] = self.time, self._mass0
+        return into
+
+    def restore(self, snap: dict) -> None:
+        """Back to a :meth:`snapshot` (the solids must not have moved since)."""
+        for k in self._STATE_FIELDS:
+            self.wp.copy(getattr(self, k), snap[k])
+        self.time, self._mass0 = snap["time"], snap["mass0"]
+
+    def locate_failure(self, snap: dict, max_steps: int, dump_dir=None, label: str = "lbm") -> InstabilityError | None:
+        """Replay from ``snap`` one step at a time, checking after every step, until the check fails (or
+        ``max_steps``): the error of the *first* bad step, with the node where |u| peaked first and the per-step
+        history of max |u| and min phi in its detail. With ``dump_dir`` the last good state (the step before) is
+        written there as a VTK image of the window of 48^3 nodes around that node (phi, p, |u|, u, solid) and the
+        whole lattice's phi and solid as ``.npz``, the same window of the first bad step as ``*_bad.vti``. Returns None when the replay does not fail (then the solver holds
+        the replayed state)."""
+        self.restore(snap)
+        prev = self.snapshot()
+        hist: list[tuple[int, float, float]] = []
+        err = None
+        for _ in range(int(max_steps)):
+            self.snapshot(into=prev)
+            self.step(1)
+            d = self.diagnostics()
+            hist.append((self.time, d["umax"], d["phi_min"]))
+            try:
+                self.check_stability(d)
+            except InstabilityError as e:
+                err = e
+                break
+        if err is None:
+            return None
+        a = self.numpy()         # the first bad step: where it went bad (non-finite, else the largest |u|)
+        fl = a["solid"] < 0
+        un = np.linalg.norm(a["u"], axis=-1)
+        bad = fl & ~(np.isfinite(un) & np.isfinite(a["phi"]) & np.isfinite(a["p"]))
+        un = np.where(fl & np.isfinite(un), un, 0.0)
+        where = tuple(int(x) for x in (np.argwhere(bad)[0] if bad.any() and bad.sum() < fl.sum() // 2
+                                       else np.unravel_index(np.argmax(un), un.shape)))
+        files = []
+        if dump_dir is not None:
+            files = self.dump_window(dump_dir, where, f"{_safe(label)}_step{self.time}_bad", full=False)
+        good = prev
+        self.restore(good)       # the last good state: reported and dumped around the same node
+        tail = ", ".join(f"{t}: {u:.3g}/{pm:.3g}" for t, u, pm in hist[-8:])
+        detail = (f"{err.detail}; located by a step-by-step replay from step {snap['time']}: first bad step "
+                  f"{good['time'] + 1} at node {where}, there at the last good step {good['time']}: "
+                  f"{self._near(where)}; step: max|u|/min phi = {tail}")
+        if dump_dir is not None:
+            files = self.dump_window(dump_dir, where, f"{_safe(label)}_step{good['time']}") + files
+            detail += f"; last good state written to {files[0]}"
+        return InstabilityError(err.quantity, err.where, err.step, detail)
+
+    def dump_window(self, out_dir, centre, stem: str, half: int = 24, full: bool = True) -> list[str]:
+        """The fields around node ``centre`` (a periodic window of (2 half)^3 nodes) as ``stem.vti`` and the whole
+        lattice's phi (float16) and solid as ``stem_full.npz``; returns the file names."""
+        from pathlib import Path
+
+        from rev_sim.vtk import write_image_vti
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        a = self.numpy()
+        idx = [np.arange(c - half, c + half) % n for c, n in zip(centre, self.shape)]
+        win = np.ix_(*idx)
+        u = a["u"][win]
+        vti = write_image_vti(out / f"{stem}.vti",
+                              {"phi": a["phi"][win], "p": a["p"][win], "u_mag": np.linalg.norm(u, axis=-1),
+                               "u": u, "solid": a["solid"][win].astype(np.float32)}, 1.0,
+                              origin=tuple(float(c - half) for c in centre))
+        if not full:
+            return [str(vti)]
+        npz = out / f"{stem}_full.npz"
+        np.savez_compressed(npz, phi=a["phi"].astype(np.float16), solid=a["solid"], centre=np.array(centre))
+        return [str(vti), str(npz)]
+
     def _near(self, where) -> str:
         """Context of a node for a diagnosis: phi, rho, |u| there and the solids among its D3Q19 neighbours."""
         a = self.numpy()
@@ -568,13 +661,22 @@ class PhaseFieldLBM:
         from rev2dike.progress import progress
 
         done = 0
+        snap = None
         with progress(max_steps, desc=progress_desc or "lbm", unit="step") as bar:
             while done < max_steps:
                 n = min(check_every, max_steps - done)
+                if self.locate_failures:
+                    snap = self.snapshot(into=snap)
                 self.step(n)
                 done += n
                 bar.update(n)
-                d = self.check_stability()
+                try:
+                    d = self.check_stability()
+                except InstabilityError as e:
+                    if snap is None:
+                        raise
+                    located = self.locate_failure(snap, n, dump_dir=self.dump_dir, label=progress_desc or "lbm")
+                    raise (located or e) from e
                 at.append(self.time)
                 for k, fn in mons.items():
                     hist[k].append(float(d[k]) if fn is None else float(fn(self)))
@@ -636,3 +738,10 @@ def _check_theta(theta, n):
     require(bool(np.all(np.isfinite(t) & (t > 0) & (t < 180))), "lbm.theta_deg", t[(t <= 0) | (t >= 180)][:3].tolist()
             if np.any((t <= 0) | (t >= 180)) else t.tolist()[:3], "angles in (0, 180) degrees")
     return t
+
+
+def _safe(label: str) -> str:
+    """A file-name stem from a progress label (letters, digits, '.', '_', '-')."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", label).strip("_") or "lbm"

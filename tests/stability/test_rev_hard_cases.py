@@ -54,3 +54,29 @@ def test_stability_runner_writes_one_row_per_case(tmp_path):
     r = doc["cases"][0]
     assert r["status"] == "pass" and r["result"] == "pass" and r["checks"]["volume_within_0.5pc"]
     assert r["shape"] == [40, 24, 24] and r["steps"] > 0
+
+
+def test_two_sided_contact_of_the_200_grain_rev_stays_at_rest():
+    """Issue #18: the 24^3 window of the 200-grain GPU REV around its first failure (a gas pore and a liquid pore on
+    the two sides of a near-contact, gap 0.1 lu). On main at 7eeffda |u| reached 8.6 lu at step 90 (the gas node saw
+    the liquid side's wetting ghost); with the ghost bound it stays at rest for 600 steps."""
+    out = SC.two_sided_contact("ci")
+    assert out.passed, out.summary()
+    assert out.metrics["umax_end"] < 1e-3
+
+
+def test_two_sided_contact_is_a_real_two_sided_node():
+    """The fixture holds what the test claims: a fluid node next to solid nodes of two grains, whose solid
+    neighbours include a liquid-side ghost (phi > 0.9) while the node itself is gas (phi < 0.15)."""
+    import numpy as np
+
+    sim, z = SC.two_sided_solver("cpu")
+    a = sim.numpy()
+    B = SC.TWO_SIDED_BORDER
+    c = tuple(np.array(z["phi"].shape) // 2 + B)
+    assert a["solid"][c] < 0 and a["phi"][c] < 0.15
+    nb = [(c[0] + i, c[1] + j, c[2] + k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+          if 0 < abs(i) + abs(j) + abs(k) <= 2]
+    ids = {int(a["solid"][x]) for x in nb if a["solid"][x] >= 0}
+    assert len(ids) >= 2
+    assert max(float(a["phi"][x]) for x in nb if a["solid"][x] >= 0) > 0.9
