@@ -25,6 +25,10 @@
 #            on a card yet, the n_ratio = 1 run is the long one; the JSON is rewritten after every n_ratio)
 #   stability  the LBM hard cases of tests/stability/ at paper size (bench/stability_paper.py --size paper), one
 #            run per case (each under STEP_TIMEOUT), JSON stab_<case>.json: pass / stopped with diagnosis / FAIL
+#   probe    issue #18: bench/rev_failure_probe.py on cases 0 (dense) and 4 (loose) of the campaign (states, at-rest
+#            evidence, a located failure with its last good state)
+#   two-sided  validate two-sided-contact --size paper (the 200-grain REV's first failure, 5,000 steps)
+#   triax-wet-lbm  validate triaxial-wet --size paper --hydraulics lbm --lbm-saturations 0.45,0.9
 #   campaign the GPU campaign (CAMPAIGN=examples/campaign-gpu.toml) into /tmp/rev-gpu.h5, resumed by a later call,
 #            copied to $OUT/rev-gpu.h5
 set -uo pipefail
@@ -88,6 +92,12 @@ for step in "$@"; do
          run campaign_gpu python3 -m rev2dike.cli dataset generate ${CAMPAIGN:-examples/campaign-gpu.toml} \
            --out /tmp/rev-gpu.h5 --device cuda $res
          cp /tmp/rev-gpu.h5 "$FINAL/rev-gpu.h5" 2>/dev/null;;
+    probe) # issue #18: the first dense and loose cases of the GPU campaign with the failure located step by step
+         for c in 0 4; do run probe_case$c python3 bench/rev_failure_probe.py ${CAMPAIGN:-examples/campaign-gpu.toml} \
+           --case $c --device cuda --out "$OUT/probe_case$c"; done;;
+    two-sided) run val_two_sided $R2D validate two-sided-contact --size paper --json "$OUT/val_two_sided.json";;
+    triax-wet-lbm) run val_triaxial_wet_lbm $R2D validate triaxial-wet --size paper --hydraulics lbm \
+           --lbm-saturations 0.45,0.9 --json "$OUT/val_triaxial_wet_lbm.json";;
     *) echo "unknown step $step"; exit 2;;
   esac
 done

@@ -300,16 +300,26 @@ def _validate(args) -> int:
 
 def summary_table(ds) -> str:
     idx = ds.index
-    rows = [("case", "type", "status", "N", "porosity", "th_d", "th_w", "D50 um", "S_r min-max", "s kPa min-max",
-             "reversals")]
+    rows = [("case", "type", "status", "N", "at rest", "porosity", "th_d", "th_w", "D50 um", "S_r min-max",
+             "s kPa min-max", "reversals")]
+    rest = [0, 0]
     for r in idx:
-        rows.append((r["id"].decode(), r["record_type"].decode(), r["status"].decode(), str(r["n_points"]),
+        cid = r["id"].decode()
+        ar = ds.at_rest_counts(cid) if r["record_type"].decode() == "hydraulic" else None
+        if ar is not None:
+            rest[0] += ar[0]
+            rest[1] += ar[1]
+        rows.append((cid, r["record_type"].decode(), r["status"].decode(), str(r["n_points"]),
+                     "-" if ar is None else f"{ar[0]}/{ar[1]}",
                      f"{r['porosity_mean']:.4f}", f"{r['theta_drying']:.1f}", f"{r['theta_wetting']:.1f}",
                      f"{r['D50'] * 1e6:.1f}", f"{r['S_r_min']:.3f}-{r['S_r_max']:.3f}",
                      f"{r['suction_min'] / 1e3:.3g}-{r['suction_max'] / 1e3:.3g}", str(r["n_reversals"])))
     w = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(c.ljust(w[i]) for i, c in enumerate(row)).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * x for x in w))
+    if rest[1]:
+        lines.append(f"states at rest: {rest[0]} of {rest[1]} with at-rest evidence ({100 * rest[0] / rest[1]:.1f} %; "
+                     f"lbm.rest_tol / lbm.rest_umax, docs/rev.md)")
     return "\n".join(lines)
 
 

@@ -872,6 +872,15 @@ class Dataset:
         for cid in self.case_ids(**filt):
             yield self.read_case(cid)
 
+    def at_rest_counts(self, case_id: str) -> tuple[int, int] | None:
+        """(states at rest, states) of a hydraulic case, or None when the case has no at-rest evidence (a file
+        written before the ``at_rest`` field)."""
+        g = self.f["cases"][case_id]
+        if "at_rest" not in g:
+            return None
+        a = g["at_rest"][()]
+        return int(np.count_nonzero(a)), int(a.size)
+
     def content_hash(self, case_ids: list[str] | None = None) -> str:
         """sha256 of the path arrays and constants of the given cases (default: all ok cases), in id order."""
         h = hashlib.sha256()

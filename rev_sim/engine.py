@@ -346,8 +346,9 @@ class REVEngine:
     def _relax(self, steps: int, until_converged: bool = True):
         lb = self.scene.lbm
         # lbm.max_steps: the LBM step budget of the whole run (a cap against runaway scenes): no relaxation starts
-        # past it; the states recorded so far are kept, like after an instability
-        if self.lbm_steps >= lb["max_steps"]:
+        # past it; the states recorded so far are kept, like after an instability (the at-rest window of a state
+        # whose relaxation started within the budget still runs: until_converged=False)
+        if self.lbm_steps >= lb["max_steps"] and until_converged:
             raise InstabilityError("LBM step budget", f"state {len(self.result_states)}", self.lbm_steps,
                                    f"lbm.max_steps = {lb['max_steps']} reached (the states so far are kept); raise "
                                    "it, or lower relax_steps / loosen lbm.tol")

@@ -33,6 +33,9 @@ def register(p) -> None:
     t.add_argument("--strength-epochs", type=int, default=1500, metavar="N", help="epochs of the strength head (default 1500)")
     t.add_argument("--triaxial", metavar="FILE", help="dataset holding the triaxial records of the strength head "
                                                       "(default: DATASET itself)")
+    t.add_argument("--all-states", action="store_true",
+                   help="train on every recorded state, also those not at rest (default: the states at rest only; "
+                        "the dataset's at_rest field, docs/dataset.md)")
     t.set_defaults(func=_train)
     e = sub.add_parser("evaluate", help="held-out errors of the surrogate and the baselines",
                        description="Errors (dimensionless RMSE) of the surrogate and of the van Genuchten and "
@@ -71,7 +74,7 @@ def _train(args) -> int:
               head_width=args.head_width, epochs=args.epochs, patience=args.patience, lr=args.lr, seed=args.seed,
               threads=args.threads, split=args.split, strength=not args.no_strength,
               strength_epochs=args.strength_epochs, report_dir=args.report_dir, triaxial=args.triaxial,
-              suction_weight=args.suction_weight)
+              suction_weight=args.suction_weight, all_states=args.all_states)
     met = m.card["metrics"]
     print(f"wrote {args.out} ({m.card['training']['wall_s']:.1f} s); held-out cases {', '.join(met['held_out_cases'])}")
     for k, v in met.items():

@@ -46,11 +46,14 @@ class CaseData:
     chi_ok: np.ndarray | None = None   # where the chi target is used (|x| large enough for chi = p*/x, see CHI_MIN_X)
     score: np.ndarray | None = None    # where the point is trained on / scored (split by path segment: some legs only)
     chi_raw: np.ndarray | None = None  # chi as recorded (before clipping to [0, 1])
+    rest: np.ndarray | None = None     # states at rest (the dataset's at_rest; all True without that evidence)
 
     def __post_init__(self):
         n = self.x.size
+        if self.rest is None:
+            self.rest = np.ones(n, bool)
         if self.score is None:
-            self.score = np.ones(n, bool)
+            self.score = self.rest.copy()   # a state not at rest stays in the path history, but is not a target
         if self.chi_raw is None:
             self.chi_raw = self.chi.copy()
         if self.chi_ok is None:
@@ -62,8 +65,8 @@ class CaseData:
         keep = np.asarray(sorted(keep))
         n = int(np.flatnonzero(self.seg <= keep.max())[-1]) + 1
         return CaseData(self.id, self.x[:n], self.S[:n], self.d[:n], self.p[:n], self.chi[:n], self.porosity[:n],
-                        self.theta_d, self.theta_w, self.seg[:n], self.chi_ok[:n], np.isin(self.seg[:n], keep),
-                        self.chi_raw[:n])
+                        self.theta_d, self.theta_w, self.seg[:n], self.chi_ok[:n],
+                        np.isin(self.seg[:n], keep) & self.rest[:n], self.chi_raw[:n], self.rest[:n])
 
 
 # Target cleaning (docs/surrogate.md "Real REV data"): chi = p_cap / s (Eq. 5.18) is ill-conditioned where the
@@ -73,8 +76,10 @@ class CaseData:
 CHI_MIN_X = 0.1
 
 
-def load_cases(path: str | Path) -> tuple[list[CaseData], str]:
-    """All ok hydraulic cases of a dataset (validated first) and the content hash of those cases."""
+def load_cases(path: str | Path, all_states: bool = False) -> tuple[list[CaseData], str]:
+    """All ok hydraulic cases of a dataset (validated first) and the content hash of those cases. Only the states
+    at rest are targets (``CaseData.score``; the others stay in the path as history) unless ``all_states``; files
+    without at-rest evidence count every state as at rest."""
     from rev_sim.dataset import open_dataset, require_valid
 
     require_valid(path)
@@ -89,7 +94,8 @@ def load_cases(path: str | Path) -> tuple[list[CaseData], str]:
             out.append(CaseData(cid, r.s_star.astype(np.float64), r.S_r.astype(np.float64),
                                 r.direction.astype(np.int64), r.p_cap_star.astype(np.float64),
                                 r.chi.astype(np.float64), r.porosity.astype(np.float64),
-                                float(r.theta_drying), float(r.theta_wetting), seg))
+                                float(r.theta_drying), float(r.theta_wetting), seg,
+                                rest=np.ones(len(r), bool) if all_states else r.rest_mask()))
         h = ds.content_hash(ids)
     return out, h
 
@@ -325,7 +331,8 @@ def train(dataset: str | Path, out: str | Path, members: int = 5, K: int = 4, wi
           head_width: int = 48, epochs: int = 1500, patience: int = 200, lr: float = 5e-3, seed: int = 0,
           report: bool = True, evaluate_test: bool = True, threads: int = 1, split: str = "auto",
           strength: bool = True, strength_epochs: int = 1500, report_dir: str | Path | None = None,
-          triaxial: str | Path | None = None, suction_weight: float = 1e-3, fold: tuple | None = None):
+          triaxial: str | Path | None = None, suction_weight: float = 1e-3, fold: tuple | None = None,
+          all_states: bool = False):
     """Train an ensemble and write ``out`` (.pt), its card (.card.json) and the training report next to it.
     ``fold`` = (train ids, validation ids, test ids) overrides the split (used by :func:`cross_validate`)."""
     from rev2dike.progress import progress
@@ -338,7 +345,7 @@ def train(dataset: str | Path, out: str | Path, members: int = 5, K: int = 4, wi
     require(K >= 1, "--families", K, "an integer >= 1")
     t0 = time.perf_counter()
     torch.set_num_threads(threads)
-    cases, data_hash = load_cases(dataset)
+    cases, data_hash = load_cases(dataset, all_states=all_states)
     for c in cases:  # physical bounds are checked by the schema; a path must have states
         require(c.x.size >= 2, f"case {c.id}", c.x.size, "at least 2 states along the path")
     if fold is None:
@@ -417,6 +424,7 @@ def train(dataset: str | Path, out: str | Path, members: int = 5, K: int = 4, wi
         "training": {"dataset": str(dataset), "dataset_sha256": data_hash, "cases_train": tr_ids,
                      "cases_val": va_ids, "cases_test": te_ids, "split": split_mode,
                      "split_note": SPLIT_NOTES[split_mode], "cleaning": cleaning_summary(cases),
+                     "states_not_at_rest_excluded": int(sum(int(np.sum(~c.rest)) for c in cases)),
                      "test_cases_whose_soil_is_trained": te_seen,
                      "seed": seed, "members": members,
                      "epochs_max": epochs, "patience": patience, "lr": lr,

@@ -135,7 +135,7 @@ def test_instability_keeps_recorded_states(tmp_path, monkeypatch):
 
     def flaky(self, d=None):
         calls["n"] += 1
-        if calls["n"] > 4:   # after the equilibrate state (60 steps / 20 = 3 checks) and one more
+        if calls["n"] > 7:   # after the equilibrate state (60 steps / 20 = 3 checks, 3 more in its at-rest window)
             raise InstabilityError("velocity", "node (1, 2, 3)", self.time, "injected by the test")
         return orig(self, d)
 
@@ -178,16 +178,16 @@ def test_cli_run_check_and_plot(tmp_path):
 
 
 def test_lbm_step_budget_stops_the_run_and_keeps_the_states(tmp_path):
-    # lbm.max_steps = 100: the equilibrate state (60 steps) and the first evaporation increment (40 more: the
-    # budget is reached) are recorded; the next relaxation does not start: the run stops with the budget named and
-    # the recorded states are written (a failed case)
+    # lbm.max_steps = 150: the equilibrate state (60 steps + its 60-step at-rest window) and the first evaporation
+    # increment (relaxation and window: the budget is passed) are recorded; the next relaxation does not start: the
+    # run stops with the budget named and the recorded states are written (a failed case)
     from rev_sim.dataset import open_dataset, validate
     from rev_sim.engine import run_scene
 
     out = tmp_path / "b.h5"
     with pytest.raises(InstabilityError) as e:
-        run_scene(parse_scene(SCENE.replace("check_every = 20", "check_every = 20\nmax_steps = 100")), out=out)
-    assert "LBM step budget" in str(e.value) and "lbm.max_steps = 100" in str(e.value)
+        run_scene(parse_scene(SCENE.replace("check_every = 20", "check_every = 20\nmax_steps = 150")), out=out)
+    assert "LBM step budget" in str(e.value) and "lbm.max_steps = 150" in str(e.value)
     assert validate(out) == []
     with open_dataset(out) as ds:
         r = ds.read_case("pair")
