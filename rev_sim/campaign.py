@@ -761,10 +761,19 @@ def dry_run_text(camp: Campaign, cases: list[Case], device: str = "cpu", mlups: 
 
 # ----------------------------------------------------------------------------------------------- execution
 
-def run_case(case_id: str, scene_toml: str, device: str = "cpu", base_dir: str = ".", gpu_per_rank: bool = False):
+def checkpoint_dir(out: str | Path) -> Path:
+    """Where the per-state checkpoints of a campaign's running cases live: ``<out>.ckpt/`` beside the dataset
+    (one ``<case id>.npz`` per case in progress; deleted when the case is recorded)."""
+    out = Path(out)
+    return out.with_name(out.name + ".ckpt")
+
+
+def run_case(case_id: str, scene_toml: str, device: str = "cpu", base_dir: str = ".", gpu_per_rank: bool = False,
+             checkpoint: str | None = None):
     """Run one case; returns its :class:`rev_sim.dataset.CaseRecord` (``failed`` with the diagnosis when the run
     goes unstable or raises). Top-level so that MPI workers can run it; ``gpu_per_rank`` picks
-    ``cuda:{rank % n_gpus}`` on the worker."""
+    ``cuda:{rank % n_gpus}`` on the worker. ``checkpoint``: a per-state checkpoint file of the case (fixed grains):
+    the case continues from it when it exists, and it is deleted once the case is recorded, ok or failed."""
     from rev_sim.engine import REVEngine, RunResult
     from rev_sim.scene import parse_scene
 
@@ -774,8 +783,9 @@ def run_case(case_id: str, scene_toml: str, device: str = "cpu", base_dir: str =
     sc = parse_scene(scene_toml, base_dir)
     eng = None
     try:
-        eng = REVEngine(sc, device=device, progress_desc=case_id[:24])
-        res = eng.run()
+        ck = checkpoint if (checkpoint and sc.plan()["lbm"] and not sc.plan()["dem"]) else None
+        eng = REVEngine(sc, device=device, progress_desc=case_id[:24], checkpoint=ck)
+        res = eng.run(resume=True)
     except Exception as e:  # noqa: BLE001  (a failed case is recorded with its diagnosis; the campaign goes on)
         res = getattr(eng, "result", None) if eng is not None else None
         if res is None:
@@ -785,6 +795,8 @@ def run_case(case_id: str, scene_toml: str, device: str = "cpu", base_dir: str =
         kind = "unstable" if isinstance(e, InstabilityError) else type(e).__name__
         res.diagnosis = str(e) if isinstance(e, InstabilityError) else f"{kind}: {e}"
         res.wall_s = time.time() - t0
+    if checkpoint:
+        Path(checkpoint).unlink(missing_ok=True)
     rec = res.record()
     rec.device = _device_label(device)
     rec.wall_s = float(time.time() - t0)
@@ -857,6 +869,7 @@ def run_campaign(camp: Campaign, out: str | Path, device: str = "cpu", resume: b
     from rev_sim.dataset import atomic_append, cleanup_partial, open_dataset
 
     out = Path(out)
+    ckpt_dir = checkpoint_dir(out)
     n_ranks = mpi_size()
     if n_ranks > 1:
         from mpi4py import MPI
@@ -875,6 +888,10 @@ def run_campaign(camp: Campaign, out: str | Path, device: str = "cpu", resume: b
                     "a new file, or --resume (continue this campaign) or --overwrite (start again)",
                     "the file exists; nothing was changed")
         cleanup_partial(out)
+        if not resume and ckpt_dir.exists():   # a fresh campaign does not continue stale case checkpoints
+            import shutil
+
+            shutil.rmtree(ckpt_dir)
         cs = cases if cases is not None else (camp.cases or expand(camp))
         done: set[str] = set()
         if resume and out.exists():
@@ -936,13 +953,16 @@ def run_campaign(camp: Campaign, out: str | Path, device: str = "cpu", resume: b
 
             with MPICommExecutor(MPI.COMM_WORLD, root=0) as ex:
                 futs = {ex.submit(run_case, c.id, c.scene_toml, device, str(camp.base_dir),
-                                  device.startswith("cuda")): c for c in todo}
+                                  device.startswith("cuda"), str(ckpt_dir / f"{c.id}.npz")): c for c in todo}
                 for f in as_completed(futs):
                     commit(f.result(), futs[f])
                     bar.update(1)
         else:
             for c in todo:
-                commit(run_case(c.id, c.scene_toml, device, str(camp.base_dir)), c)
+                commit(run_case(c.id, c.scene_toml, device, str(camp.base_dir),
+                                checkpoint=str(ckpt_dir / f"{c.id}.npz")), c)
                 bar.update(1)
+    if ckpt_dir.exists() and not any(ckpt_dir.iterdir()):
+        ckpt_dir.rmdir()
     rep.wall_s = time.time() - t0
     return rep

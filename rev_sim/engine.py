@@ -181,7 +181,8 @@ class REVEngine:
     scene's ``output.duriez_wan``."""
 
     def __init__(self, scene: Scene, device: str = "cpu", snapshot_dir: str | Path | None = None,
-                 progress_desc: str | None = None, duriez_wan: bool | None = None, diag_dir: str | Path | None = None):
+                 progress_desc: str | None = None, duriez_wan: bool | None = None, diag_dir: str | Path | None = None,
+                 checkpoint: str | Path | None = None):
         plan = scene.plan()
         self.duriez_wan = bool(scene.output.get("duriez_wan", True) if duriez_wan is None else duriez_wan)
         self.lbm_steps, self.result_states = 0, []   # LBM steps so far (lbm.max_steps), the states being recorded
@@ -189,6 +190,9 @@ class REVEngine:
         self.snapshot_dir = Path(snapshot_dir) if snapshot_dir else None
         # where an instability's last good state is written (PhaseFieldLBM.locate_failure); default: the VTK dir
         self.diag_dir = Path(diag_dir) if diag_dir else self.snapshot_dir
+        # per-state checkpoint (fixed grains): written after every recorded state, read by run(resume=True)
+        self.checkpoint = Path(checkpoint) if checkpoint else None
+        self._cursor = (0, 0, 0, None)    # next (process, leg, increment, volumes of that leg) to run
         self.desc = progress_desc or scene.name
         from rev_sim.scene import units_of
 
@@ -399,7 +403,10 @@ class REVEngine:
         b.umax_lu, b.suction_change, b.p_cap_change, b.at_rest = umax, float(ds), float(dp), bool(rest)
         return b
 
-    def run(self, progress: bool = True) -> RunResult:
+    def run(self, progress: bool = True, resume: bool = False) -> RunResult:
+        """Run the scene's processes. ``resume``: continue from ``checkpoint`` when it exists (the states recorded
+        before it and the solver state after the last of them; on the same device the continuation is
+        bit-identical to an uninterrupted run, ``tests/test_rev_checkpoint.py``)."""
         from rev2dike.progress import progress as bar
 
         t0 = time.time()
@@ -410,12 +417,18 @@ class REVEngine:
                 self._build()
             elif self.plan["dem"]:
                 self._build_dem()
+            if resume and self.checkpoint is not None and self.checkpoint.exists():
+                res.states[:] = self._load_checkpoint()
             n_proc = len(self.scene.processes)
             self.result_states = res.states
             every = int(self.scene.output.get("every", 1))
+            i0 = self._cursor[0]
             with bar(n_proc, desc=self.desc, unit="process") as pb:
+                pb.update(i0)
                 for i, pr in enumerate(self.scene.processes):
-                    self._run_process(i, pr, res.states)
+                    if i < i0:
+                        continue
+                    self._run_process(i, pr, res.states, start=self._cursor[1:] if i == i0 else None)
                     if (i + 1) % every == 0 or i == n_proc - 1:   # output.every: snapshots every N processes
                         self._snapshot(res, i)
                     pb.update(1)
@@ -447,8 +460,10 @@ class REVEngine:
             out.update({f"time_{k}_s": v for k, v in d.timers.items()})
         return out
 
-    def _run_process(self, i: int, pr, out: list) -> None:
+    def _run_process(self, i: int, pr, out: list, start=None) -> None:
+        """Run process ``i``; ``start = (leg, increment, volumes)`` continues it from a checkpoint's cursor."""
         sc = self.scene
+        j0, m0, vols0 = start if start is not None else (0, 0, None)
         if pr.kind == "release":
             self._release(i, pr, out)
             return
@@ -460,37 +475,99 @@ class REVEngine:
                 return
             self.intended = self.intended  # relaxation conserves the volume: drift is measured against it
             out.append(self._relax_and_measure(pr.steps, i, pr.kind))
+            self._save_checkpoint(out, (i + 1, 0, 0, None))
             return
         if self.sim is None:
             raise InputError(f"process[{i}].kind", pr.kind, "equilibrate for a dry scene without water")
+        from rev_sim.processes import increments
+
         if pr.kind in ("evaporate", "condense"):
             self.direction = -1 if pr.kind == "evaporate" else +1
-            v_now = self.sim.water_volume()
-            vt = (pr.target_S_r * self.void if pr.target_S_r is not None
-                  else self.units.length_lu(1.0) ** 3 * pr.target_volume)
-            if pr.kind == "evaporate":
-                require(vt <= v_now, f"process[{i}].target", vt, f"a volume below the present one ({v_now:.6g} lu^3) "
-                        "for evaporation")
-            else:
-                require(vt >= v_now, f"process[{i}].target", vt, f"a volume above the present one ({v_now:.6g} lu^3) "
-                        "for condensation")
+            if vols0 is None:
+                v_now = self.sim.water_volume()
+                vt = (pr.target_S_r * self.void if pr.target_S_r is not None
+                      else self.units.length_lu(1.0) ** 3 * pr.target_volume)
+                if pr.kind == "evaporate":
+                    require(vt <= v_now, f"process[{i}].target", vt, f"a volume below the present one "
+                            f"({v_now:.6g} lu^3) for evaporation")
+                else:
+                    require(vt >= v_now, f"process[{i}].target", vt, f"a volume above the present one "
+                            f"({v_now:.6g} lu^3) for condensation")
+                vols0 = increments(v_now, vt, pr.increments)
             theta = sc.theta_drying if self.direction < 0 else sc.theta_wetting
-            from rev_sim.processes import increments
-
-            for v in increments(v_now, vt, pr.increments):
-                self._increment_to(float(v), theta, pr.relax_steps, i, pr.kind, out)
+            for m in range(m0, len(vols0)):
+                self._increment_to(float(vols0[m]), theta, pr.relax_steps, i, pr.kind, out)
+                self._save_checkpoint(out, (i, 0, m + 1, vols0) if m + 1 < len(vols0) else (i + 1, 0, 0, None))
             return
-        # cycle
-        self.direction = -1 if pr.start == "drying" else +1
-        for target in pr.reversals:
-            s_now = self.sim.water_volume() / self.void
-            n = max(1, int(math.ceil(abs(target - s_now) / pr.increment_S_r - 1e-9)))
+        # cycle: leg j runs from the present S_r to reversals[j], direction alternating from ``start``
+        d0 = -1 if pr.start == "drying" else +1
+        for j in range(j0, len(pr.reversals)):
+            target = pr.reversals[j]
+            self.direction = d0 * (-1) ** j
+            if j == j0 and vols0 is not None:
+                vols = vols0
+            else:
+                s_now = self.sim.water_volume() / self.void
+                n = max(1, int(math.ceil(abs(target - s_now) / pr.increment_S_r - 1e-9)))
+                vols = increments(s_now * self.void, target * self.void, n)
             theta = sc.theta_drying if self.direction < 0 else sc.theta_wetting
-            from rev_sim.processes import increments
+            for m in range(m0 if j == j0 else 0, len(vols)):
+                self._increment_to(float(vols[m]), theta, pr.relax_steps, i, "cycle", out)
+                nxt = ((i, j, m + 1, vols) if m + 1 < len(vols) else
+                       (i, j + 1, 0, None) if j + 1 < len(pr.reversals) else (i + 1, 0, 0, None))
+                self._save_checkpoint(out, nxt)
+        self.direction = -d0 * (-1) ** (len(pr.reversals) - 1)
 
-            for v in increments(s_now * self.void, target * self.void, n):
-                self._increment_to(float(v), theta, pr.relax_steps, i, "cycle", out)
-            self.direction = -self.direction
+    # ------------------------------------------------------------------ per-state checkpoints
+    _CKPT_VERSION = 1
+
+    def _save_checkpoint(self, states: list, cursor) -> None:
+        """After a recorded state: the solver state, the engine's position and the states so far, written to
+        ``checkpoint`` atomically (a temporary file renamed over it). Fixed-grain scenes only (no DEM state)."""
+        self._cursor = cursor
+        if self.checkpoint is None or self.sim is None:
+            return
+        require(self.dem is None, "checkpoint", str(self.checkpoint), "a fixed-grain scene (moving grains and walls "
+                "carry a DEM state that is not checkpointed)")
+        import hashlib
+        import os
+        import pickle
+
+        sim = self.sim
+        i, j, m, vols = cursor
+        arrays = {k: getattr(sim, k).numpy() for k in sim._STATE_FIELDS}
+        meta = {"version": self._CKPT_VERSION, "scene_sha": hashlib.sha256(self.scene.text.encode()).hexdigest(),
+                "shape": list(self.shape), "time": sim.time, "mass0": sim._mass0, "theta_deg": sim.theta_deg.tolist(),
+                "intended": self.intended, "direction": self.direction, "lbm_steps": self.lbm_steps,
+                "cursor": [i, j, m, None if vols is None else [float(v) for v in vols]], "device": self.device}
+        self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.checkpoint.with_name(self.checkpoint.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez(fh, meta=np.frombuffer(pickle.dumps(meta), np.uint8),
+                     states=np.frombuffer(pickle.dumps(list(states)), np.uint8), **arrays)
+        os.replace(tmp, self.checkpoint)
+
+    def _load_checkpoint(self) -> list:
+        """Restore the solver and the engine from ``checkpoint``; returns the states recorded before it."""
+        import hashlib
+        import pickle
+
+        z = np.load(self.checkpoint)
+        meta = pickle.loads(z["meta"].tobytes())
+        require(meta.get("version") == self._CKPT_VERSION, "checkpoint", str(self.checkpoint),
+                f"a checkpoint of version {self._CKPT_VERSION}")
+        require(meta["scene_sha"] == hashlib.sha256(self.scene.text.encode()).hexdigest(), "checkpoint",
+                str(self.checkpoint), "a checkpoint of this scene", "the scene text differs: delete the checkpoint")
+        require(list(meta["shape"]) == list(self.shape), "checkpoint.shape", meta["shape"], f"{list(self.shape)}")
+        sim = self.sim
+        for k in sim._STATE_FIELDS:
+            getattr(sim, k).assign(z[k])
+        sim.time, sim._mass0 = int(meta["time"]), meta["mass0"]
+        sim.set_contact_angle(meta["theta_deg"])
+        self.intended, self.direction, self.lbm_steps = meta["intended"], meta["direction"], meta["lbm_steps"]
+        i, j, m, vols = meta["cursor"]
+        self._cursor = (int(i), int(j), int(m), None if vols is None else np.asarray(vols, np.float64))
+        return pickle.loads(z["states"].tobytes())
 
     def _release(self, i: int, pr, out: list) -> None:
         """Remove the walls ``pr.walls`` and run ``pr.duration`` s, recording ``pr.records`` states."""
