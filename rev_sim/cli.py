@@ -196,7 +196,8 @@ def register_dataset(p) -> None:
     g.add_argument("--out", metavar="FILE", help="dataset (HDF5) to write (required unless --dry-run)")
     add_device_option(g, "; under MPI with cuda each rank takes cuda:{rank %% n_gpus}; --dry-run estimates for "
                          "the resolved device (an explicit cuda needs no GPU there)")
-    g.add_argument("--resume", action="store_true", help="continue an existing output: skip ok cases, retry failed ones")
+    g.add_argument("--resume", action="store_true", help="continue an existing output: skip ok cases, retry failed ones, continue an "
+                        "interrupted case from its last recorded state (checkpoint in <out>.ckpt/)")
     g.add_argument("--overwrite", action="store_true", help="replace an existing output (at the first committed case)")
     g.add_argument("--dry-run", action="store_true", help="print the expanded cases, cost and memory; run nothing")
     g.add_argument("--mlups", type=float, metavar="RATE", help="throughput for the --dry-run time estimate "

@@ -240,11 +240,10 @@ def rev_swcc(ctx) -> None:
     from rev_sim.engine import run_scene
     from rev_sim.scene import parse_scene
 
+    if ctx.size == "paper":
+        return _rev_swcc_paper(ctx)
     src = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "rev-small.toml"
     sc = parse_scene(src.read_text(), src.parent)
-    if ctx.size != "ci":
-        raise NotImplementedError("rev-swcc --size paper (1,000 grains, dx = 1.5 um) needs the grain generator "
-                                  "and a GPU run; not set up yet")
     h5 = _dataset_path(ctx, "rev-swcc.h5")
     res = run_scene(sc, out=h5, device=ctx.device, overwrite=True)
     ctx.notes.append(f"dataset: {h5}")
@@ -294,9 +293,66 @@ CASES: list[Case] = [
          "the 200-grain REV's first failure (gas and liquid pores on the two sides of a near-contact): at rest",
          sizes=("ci", "paper")),
     Case("rev-swcc", "validate", "rev_sim.rev_cases:rev_swcc",
-         "small fixed-grain REV, wetting-drying-wetting loop: drying branch above wetting, chi != S_r",
-         sizes=("ci",)),
+         "fixed-grain REV retention loop: ci a small REV (drying above wetting, chi != S_r); paper the thesis REV "
+         "(3,750 grains, 288^3) against the thesis's s and p_cap figures, resumable",
+         sizes=("ci", "paper"),
+         options=(Option("restart", int, 0, "paper: 1 starts the campaign again instead of resuming it"),)),
 ]
+
+
+# thesis REV (REFERENCE.md section 7, "REV, coupled"): the numbers its retention and p_cap curves are read against
+THESIS_REV = {"suction_low_Sr_Pa": 13e3, "suction_plateau_Pa": 4e3, "S_r_at_p_cap_peak": 0.68}
+
+
+def _rev_swcc_paper(ctx) -> None:
+    """The thesis REV as a fixed-grain campaign (examples/campaign-thesis-rev.toml: 3,750 grains, D 80-108 um,
+    porosity 0.44, dx 5 um, theta 25/40), one main loop, against the thesis's figures (REFERENCE.md section 7):
+    s ~13 kPa at the lowest S_r of drying, a plateau ~4 kPa for S_r 15-70 %, the p_cap peak near S_r 0.68,
+    drying above wetting. Resumable: the dataset and the case's per-state checkpoint stay in the output folder,
+    so a later call (same --out) continues where a killed one stopped (``restart=1`` starts again)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from rev_sim.campaign import load_campaign, run_campaign
+    from rev_sim.dataset import open_dataset
+
+    camp = load_campaign(Path(__file__).resolve().parents[1] / "examples" / "campaign-thesis-rev.toml")
+    h5 = ctx.path("rev-thesis.h5")
+    resume = h5.exists() and not int(ctx.options.get("restart", 0))
+    run_campaign(camp, h5, device=ctx.device, resume=resume, overwrite=not resume and h5.exists(),
+                 log=lambda m: ctx.notes.append(m))
+    with open_dataset(h5) as ds:
+        ids = ds.case_ids(status="ok") or ds.case_ids(status="failed")
+        r = ds.read_case(ids[0])
+    S, s, pc, d = (np.asarray(x, float) for x in (r.S_r, r.suction, r.p_cap, r.direction))
+    rest = r.rest_mask()
+    dry = (d < 0) & rest
+    wet = (d > 0) & rest
+    ctx.metric("states", len(S), unit="-")
+    ctx.metric("states_at_rest_fraction", float(rest.mean()) if len(S) else 0.0, unit="-")
+    if dry.any():
+        k = np.argmin(np.where(dry, S, np.inf))
+        ctx.metric("suction_low_Sr", s[k], THESIS_REV["suction_low_Sr_Pa"], "Pa", tol=0.3, kind="rel")
+        ctx.metric("S_r_low", S[k], unit="-")
+        band = dry & (S >= 0.15) & (S <= 0.70)
+        if band.any():
+            ctx.metric("suction_plateau", float(np.median(s[band])), THESIS_REV["suction_plateau_Pa"], "Pa",
+                       tol=0.3, kind="rel")
+        kp = np.argmax(np.where(dry, pc, -np.inf))
+        ctx.metric("S_r_at_p_cap_peak", S[kp], THESIS_REV["S_r_at_p_cap_peak"], "-", tol=0.1, kind="abs")
+        ctx.metric("p_cap_peak", pc[kp], unit="Pa")
+    if dry.sum() >= 2 and wet.sum() >= 2:
+        lo, hi = max(S[dry].min(), S[wet].min()), min(S[dry].max(), S[wet].max())
+        if hi > lo:
+            g = np.linspace(lo, hi, 7)
+            od, ow = np.argsort(S[dry]), np.argsort(S[wet])
+            gap = np.interp(g, S[dry][od], s[dry][od]) - np.interp(g, S[wet][ow], s[wet][ow])
+            ctx.metric("suction_drying_minus_wetting", float(np.mean(gap)), unit="Pa")
+            ctx.check("drying_above_wetting", bool(np.mean(gap) > 0))
+    ctx.check("case_ok", r.status == "ok")
+    ctx.check("reached_S_r_0.12", bool(np.any((d < 0) & (S <= 0.125))))
+    ctx.note(f"{r.status}: {len(S)} states; dataset {h5}")
 
 
 def two_sided_contact(ctx) -> None:

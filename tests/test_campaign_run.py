@@ -189,7 +189,7 @@ def test_failed_cases_are_recorded_and_the_campaign_goes_on(tmp_path, monkeypatc
 
     calls = []
 
-    def fake_run(self, progress=True):
+    def fake_run(self, progress=True, resume=False):
         calls.append(self.scene.name)
         self.result = engine.RunResult(self.scene)
         if len(calls) == 1:
