@@ -123,7 +123,8 @@ def test_coupled_pair_attracts_and_conserves_water(tmp_path):
     out = tmp_path / "pair.h5"
     res = run_scene(sc, out=out)
     cp = res.coupling
-    assert 3 <= cp["cycles"] <= 12 and cp["dt_dem_over_crit"] <= 1.0   # 240 LBM steps at most, 20 a cycle
+    # 240 LBM steps at most, then the 60-step at-rest window (3 check_every), 20 a cycle
+    assert 3 <= cp["cycles"] <= 15 and cp["dt_dem_over_crit"] <= 1.0
     assert cp["drift_per_cycle_max"] < 5e-3 and res.max_drift < 5e-3
     st = res.states[-1]
     assert st.max_displacement > 0.05 * sc.dx        # the grains moved

@@ -99,7 +99,9 @@ class PhaseFieldLBM:
     ``time`` counts the steps done.
     """
 
-    locate_failures: bool = True   # run_until_converged: replay a failed check window step by step (issue #18)
+    # run_until_converged: replay a failed check window step by step (issue #18); costs one device copy of the
+    # state (~140 B per node) kept by the solver
+    locate_failures: bool = True
     dump_dir = None                # where locate_failure writes the last good state (None: not written)
 
     def __init__(self, shape: Sequence[int], params: LatticeParams, device: str = "cpu",
@@ -665,8 +667,8 @@ class PhaseFieldLBM:
         with progress(max_steps, desc=progress_desc or "lbm", unit="step") as bar:
             while done < max_steps:
                 n = min(check_every, max_steps - done)
-                if self.locate_failures:
-                    snap = self.snapshot(into=snap)
+                if self.locate_failures:   # one device buffer per solver, reused by every call
+                    snap = self._snap = self.snapshot(into=getattr(self, "_snap", None))
                 self.step(n)
                 done += n
                 bar.update(n)
