@@ -42,6 +42,11 @@ def _override(text: str, sets: list[str]) -> str:
     return dumps_toml(d)
 
 
+def _rows(states) -> list[dict]:
+    return [{k: (float(v) if isinstance(v, (float, np.floating, int, np.integer)) else v)
+             for k, v in vars(s).items() if np.isscalar(v) or isinstance(v, str)} for s in states]
+
+
 def replay(sim, device: str, steps: int) -> list[dict]:
     """Copy the solver's state to a new solver on ``device`` and step both, comparing max|u| and phi."""
     from rev_sim.lbm.solver import PhaseFieldLBM
@@ -111,6 +116,14 @@ def run_one(args, camp, case, sets, attrs, out: Path) -> dict:
         eng._increment_to = hooked
     t0 = time.time()
     doc = {"case": case.id, "device": args.device, "shape": list(sc.shape), "overrides": sets, "attrs": attrs}
+    save = eng._save_checkpoint
+
+    def save_and_report(states, cursor):   # probe.json after every state: a run cut by a time limit still reports
+        save(states, cursor)
+        part = dict(doc, status="running", wall_s=time.time() - t0, states=_rows(states))
+        (out / "probe.json").write_text(json.dumps(part, indent=1, default=str))
+
+    eng._save_checkpoint = save_and_report
     try:
         res = eng.run()
         doc["status"], doc["diagnosis"] = "ok", ""
@@ -119,8 +132,7 @@ def run_one(args, camp, case, sets, attrs, out: Path) -> dict:
         doc["status"], doc["diagnosis"] = "failed", str(e)
         print("FAILED:", e, flush=True)
     doc["wall_s"] = time.time() - t0
-    doc["states"] = [{k: (float(v) if isinstance(v, (float, np.floating, int, np.integer)) else v)
-                      for k, v in vars(s).items() if np.isscalar(v) or isinstance(v, str)} for s in res.states]
+    doc["states"] = _rows(res.states)
     for s in res.states:
         print(f"  S_r {s.S_r:.3f} dir {s.direction:+d} s {s.suction:.0f} Pa p_cap {s.p_cap:.0f} Pa steps {s.steps} "
               f"conv {s.converged} clusters {s.n_water} regime {s.regime}")
