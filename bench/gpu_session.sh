@@ -29,6 +29,7 @@
 #            evidence, a located failure with its last good state)
 #   two-sided  validate two-sided-contact --size paper (the 200-grain REV's first failure, 5,000 steps)
 #   triax-wet-lbm  validate triaxial-wet --size paper --hydraulics lbm --lbm-saturations 0.45,0.9
+#   thesis-rev  validate rev-swcc --size paper (the thesis REV, 288^3), continued from its checkpoint by each call
 #   campaign the GPU campaign (CAMPAIGN=examples/campaign-gpu.toml) into /tmp/rev-gpu.h5, resumed by a later call,
 #            copied to $OUT/rev-gpu.h5
 set -uo pipefail
@@ -88,10 +89,14 @@ for step in "$@"; do
            run stab_$c python3 bench/stability_paper.py --size paper --device cuda --case $c \
              --json "$OUT/stab_$c.json"; done;;
     campaign) # the GPU campaign into /tmp/rev-gpu.h5 (kept on the machine: a later call resumes it), copied out
-         res=""; [ -f /tmp/rev-gpu.h5 ] && res=--resume
+         # (always --resume: a case cut by the time limit continues from its checkpoint in /tmp/rev-gpu.h5.ckpt)
          run campaign_gpu python3 -m rev2dike.cli dataset generate ${CAMPAIGN:-examples/campaign-gpu.toml} \
-           --out /tmp/rev-gpu.h5 --device cuda $res
+           --out /tmp/rev-gpu.h5 --device cuda --resume
          cp /tmp/rev-gpu.h5 "$FINAL/rev-gpu.h5" 2>/dev/null;;
+    thesis-rev) # issue #18: the thesis REV (examples/campaign-thesis-rev.toml), resumed call after call
+         run val_rev_swcc_paper $R2D validate rev-swcc --size paper --out /tmp/rev-thesis \
+           --json "$OUT/val_rev_swcc_paper.json"
+         cp /tmp/rev-thesis/rev-thesis.h5 "$FINAL/rev-thesis.h5" 2>/dev/null;;
     probe) # issue #18: the first dense and loose cases of the GPU campaign with the failure located step by step
          for c in 0 4; do run probe_case$c python3 bench/rev_failure_probe.py ${CAMPAIGN:-examples/campaign-gpu.toml} \
            --case $c --device cuda --out "$OUT/probe_case$c"; done;;

@@ -50,6 +50,14 @@ CODEGEN_VERSION = "7"
 # smoothly there; on a resolved interface |grad phi| = 4 phi (1 - phi) / W > 1e-5 wherever phi (1 - phi) > W 1e-5 / 4.
 GRAD_EPS = 1.0e-5
 
+# The ghost bound of a link q (``ghost_seen``): logit(phi_s) within logit(phi_x) +/- (4/W) (|c_q| + GHOST_SLACK).
+# A consistent ghost is extrapolated from a sample point beyond the link (the wall point x_s + h n, h = 1/2, moved
+# up to 1 lu further in narrow gaps, then interpolated): 1 lu of slack keeps the bound inactive on every resolved
+# contact line (the ci doublet at theta = 20 deg, the most wetting validated case, unchanged to 1e-7; with 0 its
+# force fell by 1.5 %), while the two-sided jump of issue #18 (6.8 against 1.93 on a diagonal link) is still cut;
+# the CPU reproducer stays at rest for slacks 0-2 and fails at 3 (docs/rev.md).
+GHOST_SLACK = 1.0
+
 # Storage of the populations f and g (issue #10): ``float32`` (default) or float16 with all arithmetic in float32
 # (loads widened, stores rounded to nearest). ``float16`` stores the population normalised by its weight:
 #   f:  s_q = f_q / w_q      (the velocity-pressure f is already a deviation from rest: f^eq(p = 0, u = 0) = 0)
@@ -297,8 +305,8 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
     # a solid node between two pores holds one ghost, sampled on one side; the other side must not see a
     # phantom interface sharper than W (issue #18, docs/rev.md "Two-sided wall nodes")
     a("    pa = wp.clamp(ph0, 0.0, 1.0)")
-    a("    e_ax = wp.exp(4.0 * inv_W)")
-    a(f"    e_dg = wp.exp({_lit(4.0 * 2 ** 0.5)} * inv_W)")
+    a(f"    e_ax = wp.exp({_lit(4.0 * (1.0 + GHOST_SLACK))} * inv_W)")
+    a(f"    e_dg = wp.exp({_lit(4.0 * (2 ** 0.5 + GHOST_SLACK))} * inv_W)")
     for q in range(1, Lf.Q):
         ni, nj, nk = _nb(Lf.c[q], +1)
         e = "e_ax" if sum(abs(x) for x in Lf.c[q]) == 1 else "e_dg"
