@@ -192,3 +192,46 @@ def test_lbm_step_budget_stops_the_run_and_keeps_the_states(tmp_path):
     with open_dataset(out) as ds:
         r = ds.read_case("pair")
         assert r.status == "failed" and "max_steps" in r.diagnosis and len(r) == 2
+
+
+def test_every_state_carries_its_at_rest_evidence(tmp_path):
+    """Issue #18: umax_lu, suction/p_cap change over the last window and at_rest on every state, in the file, read
+    back as the rest mask; a state is at rest only when the three criteria hold; train/evaluate score only those."""
+    from rev_sim.dataset import open_dataset, validate
+    from rev_sim.engine import run_scene
+
+    out = tmp_path / "r.h5"
+    sc = parse_scene(SCENE)
+    res = run_scene(sc, out=out)
+    lb = sc.lbm
+    for s in res.states:
+        assert s.umax_lu is not None and s.umax_lu >= 0 and s.suction_change >= 0 and s.p_cap_change >= 0
+        assert s.at_rest == (s.suction_change <= lb["rest_tol"] and s.p_cap_change <= lb["rest_tol"]
+                             and s.umax_lu <= lb["rest_umax"])
+    assert validate(out) == []
+    with open_dataset(out) as ds:
+        r = ds.read_case("pair")
+        assert r.at_rest.dtype == np.int8 and np.array_equal(r.rest_mask(), [s.at_rest for s in res.states])
+        assert ds.at_rest_counts("pair") == (sum(s.at_rest for s in res.states), len(res.states))
+    from surrogate.train import load_cases
+
+    (c,), _ = load_cases(out)
+    assert np.array_equal(c.score, r.rest_mask())
+    (c_all,), _ = load_cases(out, all_states=True)
+    assert c_all.score.all()
+
+
+def test_at_rest_outside_0_1_is_refused(tmp_path):
+    import h5py
+
+    from rev_sim.dataset import validate
+    from rev_sim.engine import run_scene
+
+    out = tmp_path / "r.h5"
+    run_scene(parse_scene(SCENE), out=out)
+    with h5py.File(out, "a") as f:
+        g = f["cases"]["pair"]
+        a = g["at_rest"][()]
+        del g["at_rest"]
+        g.create_dataset("at_rest", data=np.full_like(a, 2))
+    assert any("at_rest" in p and "expected 0 or 1" in p for p in validate(out))
