@@ -554,11 +554,12 @@ class PhaseFieldLBM:
 
     def locate_failure(self, snap: dict, max_steps: int, dump_dir=None, label: str = "lbm") -> InstabilityError | None:
         """Replay from ``snap`` one step at a time, checking after every step, until the check fails (or
-        ``max_steps``): the error of the *first* bad step, with the node where |u| peaked first and the per-step
-        history of max |u| and min phi in its detail. With ``dump_dir`` the last good state (the step before) is
-        written there as a VTK image of the window of 48^3 nodes around that node (phi, p, |u|, u, solid) and the
-        whole lattice's phi and solid as ``.npz``, the same window of the first bad step as ``*_bad.vti``. Returns None when the replay does not fail (then the solver holds
-        the replayed state)."""
+        ``max_steps``): the error of the *first* bad step, naming its node (the first non-finite one, else the
+        largest |u|), the state there one step before and the per-step max |u| / min phi. With ``dump_dir`` the
+        48^3 window around that node is written as VTK for the last good step (phi, p, |u|, u, solid; with the
+        whole lattice's phi and solid as ``.npz``) and for the first bad step (``*_bad.vti``). The solver is left
+        at the last good state. Returns None when the replay does not fail (the solver then holds the replayed
+        state)."""
         self.restore(snap)
         prev = self.snapshot()
         hist: list[tuple[int, float, float]] = []
