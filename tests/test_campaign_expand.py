@@ -236,3 +236,16 @@ def test_dem_packing_is_dense_disordered_and_reproducible():
     np.testing.assert_array_equal(r, r2)
     c3, _, _, _ = make(2)
     assert not np.allclose(np.sort(c3[:, 0]), np.sort(c[:, 0]))
+
+
+def test_thesis_rev_campaign_parses_with_the_thesis_numbers():
+    """examples/campaign-thesis-rev.toml (validate rev-swcc --size paper, issue #18): 3,750 grains, D 80-108 um,
+    porosity 0.44, dx 5 um, theta 25/40, one main loop 0.95 -> 0.12 -> 0.95 (parsed only: the packing is a GPU job)."""
+    from pathlib import Path
+
+    camp = C.load_campaign(Path(__file__).resolve().parents[1] / "examples" / "campaign-thesis-rev.toml")
+    (pk,) = camp.packings
+    assert pk.method == "dem" and pk.n_grains == 3750 and pk.porosity == 0.44
+    assert camp.angles == [(25.0, 40.0)] and camp.resolution == ("dx", [5e-6])
+    (path,) = camp.paths
+    assert path.kind == "main_loop" and tuple(path.reversals) == (0.95, 0.12, 0.95)
