@@ -131,10 +131,11 @@ class RunResult:
             theta_drying=sc.theta_drying, theta_wetting=sc.theta_wetting, scene_toml=sc.text, seed=sc.seed,
             device=getattr(self, "device", ""), wall_s=self.wall_s, status=self.status, diagnosis=self.diagnosis,
             code_version=code_version())
-        if N and all(s.at_rest is not None for s in st):        # at-rest evidence (rev_sim.dataset.AT_REST_FIELDS)
-            rec.umax_lu, rec.suction_change, rec.p_cap_change = (self.array(k).astype(np.float64)
-                                                                 for k in ("umax_lu", "suction_change", "p_cap_change"))
-            rec.at_rest = self.array("at_rest").astype(np.int8)
+        if N and all(s.at_rest is not None for s in st):        # at-rest evidence, typed as the schema declares it
+            from rev_sim.dataset import AT_REST_FIELDS, OPTIONAL_FIELDS
+
+            for k in AT_REST_FIELDS:
+                setattr(rec, k, self.array(k).astype(np.int8 if OPTIONAL_FIELDS[k][1] == "i" else np.float64))
         if N and all(s.sigma_cap_dw is not None for s in st):   # optional fields (rev_sim.dataset.OPTIONAL_FIELDS)
             rec.p_cap_dw = self.array("p_cap_dw")
             rec.sigma_cap_dw = np.array([s.sigma_cap_dw for s in st])

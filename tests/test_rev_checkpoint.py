@@ -4,40 +4,24 @@ from its checkpoint and deletes it once the case is recorded."""
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from rev_sim.scene import parse_scene
 
-SCENE = """
-[scene]
-name = "pair-cycle"
-[domain]
-kind = "box"
-size = [2.4e-3, 2.0e-3, 2.0e-3]
-dx = 1.0e-4
-[materials.glass]
-density = 2500
-[grains]
-centres = [[0.7e-3, 1.0e-3, 1.0e-3], [1.7e-3, 1.0e-3, 1.0e-3]]
-radii = [4.5e-4, 4.5e-4]
-[fluid]
-nu_l = 1e-5
-nu_g = 1e-4
-[wetting]
-theta_drying = 30
-theta_wetting = 45
-[lbm]
-W = 4.0
-gamma_lu = 0.05
-rho_ref = 1000.0
-check_every = 20
-relax_steps = 80
-[initial]
-kind = "bridges"
-gap_max = 3e-4
-droplet_radius = 2.5e-4
-[[process]]
+sys.path.insert(0, str(Path(__file__).parent))
+from test_rev_engine import SCENE as PAIR  # noqa: E402
+
+# the two-grain pair of tests/test_rev_engine.py with its own angles and relaxation, and a scanning cycle instead
+# of the evaporate/condense processes
+SCENE = (PAIR[:PAIR.index("[[process]]")]
+         .replace('name = "pair"', 'name = "pair-cycle"')
+         .replace("theta_drying = 40\ntheta_wetting = 40", "theta_drying = 30\ntheta_wetting = 45")
+         .replace("check_every = 20", "check_every = 20\nrelax_steps = 80")
+         + """[[process]]
 kind = "equilibrate"
 steps = 60
 [[process]]
@@ -45,7 +29,8 @@ kind = "cycle"
 start = "wetting"
 reversals = [0.04, 0.015, 0.03]
 increment_S_r = 0.01
-"""
+""")
+assert "pair-cycle" in SCENE and "theta_wetting = 45" in SCENE and "relax_steps = 80" in SCENE
 
 FIELDS = ("S_r", "suction", "p_cap", "chi", "direction", "water_volume", "umax_lu", "suction_change", "at_rest",
           "steps")

@@ -303,7 +303,7 @@ def _hydro_body(Lg: Lattice, mode: str, fin: str, fout: str, gin: str, gout: str
     # the wetting ghost of a solid neighbour, as this node sees it: bounded to what the equilibrium profile
     # (logit phi linear in the distance, slope 4/W) and the wetting condition allow over the link (Eq. 3.119):
     # a solid node between two pores holds one ghost, sampled on one side; the other side must not see a
-    # phantom interface sharper than W (issue #18, docs/rev.md "Two-sided wall nodes")
+    # phantom interface sharper than W (issue #18, docs/rev.md "The REV at size")
     a("    pa = wp.clamp(ph0, 0.0, 1.0)")
     a(f"    e_ax = wp.exp({_lit(4.0 * (1.0 + GHOST_SLACK))} * inv_W)")
     a(f"    e_dg = wp.exp({_lit(4.0 * (2 ** 0.5 + GHOST_SLACK))} * inv_W)")
@@ -459,7 +459,7 @@ _GHOST_FUNC = [
     "@wp.func",
     "def ghost_seen(ps: float, a: float, e: float):",
     '    """phi of a solid neighbour as seen from a fluid node of phi a: logit(ps) clamped to logit(a) +/- ln(e),',
-    '    ln(e) = (4/W) |c_q| (Eq. 3.119 integrated along the link)."""',
+    '    ln(e) = (4/W) (|c_q| + GHOST_SLACK) (Eq. 3.119 integrated along the link)."""',
     "    lo = a / (a + (1.0 - a) * e)",
     "    hi = a * e / (a * e + 1.0 - a)",
     "    return wp.clamp(ps, lo, hi)",

@@ -163,10 +163,11 @@ def _wetting_legacy(phi: np.ndarray, solid: np.ndarray, nodes, normals, cos_thet
 
 def ghost_seen(pn: np.ndarray, phi: np.ndarray, nb_solid: np.ndarray, length: float, W: float) -> np.ndarray:
     """The neighbour values a fluid node's stencil uses: a solid neighbour's (wetting) phi with its logit bounded to
-    logit(phi) +/- (4/W) |c_q|, the largest change the equilibrium profile and Eq. 3.119 allow over the link."""
-    a = np.clip(phi, 0.0, 1.0)
+    logit(phi) +/- (4/W) (|c_q| + GHOST_SLACK), the largest change the equilibrium profile and Eq. 3.119 allow over
+    the link, with the slack of the ghost's sample point (:data:`rev_sim.lbm.codegen.GHOST_SLACK`)."""
     from rev_sim.lbm.codegen import GHOST_SLACK
 
+    a = np.clip(phi, 0.0, 1.0)
     e = math.exp(4.0 * (length + GHOST_SLACK) / W)
     lo = a / (a + (1.0 - a) * e)
     hi = a * e / (a * e + 1.0 - a)
