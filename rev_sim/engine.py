@@ -553,8 +553,12 @@ class REVEngine:
         import hashlib
         import pickle
 
-        z = np.load(self.checkpoint)
-        meta = pickle.loads(z["meta"].tobytes())
+        try:
+            z = np.load(self.checkpoint)
+            meta = pickle.loads(z["meta"].tobytes())
+        except Exception as e:  # noqa: BLE001 - an empty, truncated or foreign file
+            raise InputError("checkpoint", str(self.checkpoint), "a checkpoint written by the REV engine",
+                             f"unreadable ({type(e).__name__}): delete it to run the case from its start") from None
         require(meta.get("version") == self._CKPT_VERSION, "checkpoint", str(self.checkpoint),
                 f"a checkpoint of version {self._CKPT_VERSION}")
         require(meta["scene_sha"] == hashlib.sha256(self.scene.text.encode()).hexdigest(), "checkpoint",

@@ -94,3 +94,14 @@ def test_campaign_case_continues_from_its_checkpoint_and_deletes_it(tmp_path):
     assert rec.status == "ok" and len(rec) == len(full.states)
     assert np.array_equal(rec.suction, np.array([s.suction for s in full.states]))
     assert not ck.exists()
+
+
+def test_unreadable_checkpoint_is_refused_with_the_file_named(tmp_path):
+    from rev2dike.errors import InputError
+    from rev_sim.engine import REVEngine
+
+    ck = tmp_path / "empty.npz"
+    ck.write_bytes(b"")
+    eng = REVEngine(parse_scene(SCENE), device="cpu", checkpoint=ck, duriez_wan=False)
+    with pytest.raises(InputError, match="empty.npz.*unreadable"):
+        eng.run(resume=True)
