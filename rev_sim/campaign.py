@@ -38,6 +38,7 @@ only rank 0 writes.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -865,8 +866,9 @@ def run_campaign(camp: Campaign, out: str | Path, device: str = "cpu", resume: b
 
     An existing ``out`` needs ``resume`` (skip its ok cases, retry failed ones) or ``overwrite`` (a new file,
     which replaces the old one only when its first case is committed). Each finished case is committed by
-    :func:`rev_sim.dataset.atomic_append`."""
-    from rev_sim.dataset import atomic_append, cleanup_partial, open_dataset
+    :func:`rev_sim.dataset.atomic_append`. The run holds :class:`rev_sim.dataset.WriterLock` on ``out`` from its
+    checks to its end: a second writer of the same file is refused at once."""
+    from rev_sim.dataset import WriterLock, atomic_append, check_output, cleanup_partial, open_dataset
 
     out = Path(out)
     ckpt_dir = checkpoint_dir(out)
@@ -881,88 +883,92 @@ def run_campaign(camp: Campaign, out: str | Path, device: str = "cpu", resume: b
                 pass  # serve run_case until rank 0 is done
             return None
 
-    def prepare():
-        require(not (resume and overwrite), "--resume", True, "either --resume or --overwrite, not both")
-        if out.exists():
-            require(resume or overwrite, "--out", str(out),
-                    "a new file, or --resume (continue this campaign) or --overwrite (start again)",
-                    "the file exists; nothing was changed")
-        cleanup_partial(out)
-        if not resume and ckpt_dir.exists():   # a fresh campaign does not continue stale case checkpoints
-            import shutil
+    lock = contextlib.ExitStack()
+    with lock:
+        def prepare():
+            require(not (resume and overwrite), "--resume", True, "either --resume or --overwrite, not both")
+            if out.exists():
+                require(resume or overwrite, "--out", str(out),
+                        "a new file, or --resume (continue this campaign) or --overwrite (start again)",
+                        "the file exists; nothing was changed")
+            cs = cases if cases is not None else (camp.cases or expand(camp))
+            check_output(out, need_bytes=2**20 * len(cs))  # room: a generous 1 MiB per case
+            lock.enter_context(WriterLock(out))  # one writer per file, held to the end (a second one: exit 2)
+            cleanup_partial(out)
+            if not resume and ckpt_dir.exists():   # a fresh campaign does not continue stale case checkpoints
+                import shutil
 
-            shutil.rmtree(ckpt_dir)
-        cs = cases if cases is not None else (camp.cases or expand(camp))
-        done: set[str] = set()
-        if resume and out.exists():
-            with open_dataset(out) as ds:
-                prev = ds.f.attrs.get("campaign_name")
-                prev = prev.decode() if isinstance(prev, bytes) else prev
-                require(prev in (None, camp.name), "--resume", str(out),
-                        f"a dataset of campaign {camp.name!r}", f"it was written by campaign {prev!r}")
-                done = set(ds.case_ids(status="ok", record_type=None))
-                failed_before = set(ds.case_ids(status="failed", record_type=None))
-            ours = {c.id for c in cs}
-            extra = sorted(done - ours)
-            if extra:
-                log(f"note: {out} holds {len(extra)} ok case(s) not in this campaign (kept): {', '.join(extra[:3])}")
-            retry = sorted(failed_before & ours)
-            if retry:
-                log(f"retrying {len(retry)} failed case(s): {', '.join(retry[:3])}{' ...' if len(retry) > 3 else ''}")
-        todo = [c for c in cs if c.id not in done]
-        if max_cases is not None:
-            todo = todo[:max_cases]
-        rep = CampaignReport(out, len(cs), skipped=[c.id for c in cs if c.id in done], ranks=n_ranks)
-        log(f"campaign {camp.name}: {len(cs)} cases, {len(rep.skipped)} already done, {len(todo)} to run on "
-            f"{'%d MPI ranks (%d workers)' % (n_ranks, n_ranks - 1) if n_ranks > 1 else device}")
-        return cs, todo, rep
+                shutil.rmtree(ckpt_dir)
+            done: set[str] = set()
+            if resume and out.exists():
+                with open_dataset(out) as ds:
+                    prev = ds.f.attrs.get("campaign_name")
+                    prev = prev.decode() if isinstance(prev, bytes) else prev
+                    require(prev in (None, camp.name), "--resume", str(out),
+                            f"a dataset of campaign {camp.name!r}", f"it was written by campaign {prev!r}")
+                    done = set(ds.case_ids(status="ok", record_type=None))
+                    failed_before = set(ds.case_ids(status="failed", record_type=None))
+                ours = {c.id for c in cs}
+                extra = sorted(done - ours)
+                if extra:
+                    log(f"note: {out} holds {len(extra)} ok case(s) not in this campaign (kept): {', '.join(extra[:3])}")
+                retry = sorted(failed_before & ours)
+                if retry:
+                    log(f"retrying {len(retry)} failed case(s): {', '.join(retry[:3])}{' ...' if len(retry) > 3 else ''}")
+            todo = [c for c in cs if c.id not in done]
+            if max_cases is not None:
+                todo = todo[:max_cases]
+            rep = CampaignReport(out, len(cs), skipped=[c.id for c in cs if c.id in done], ranks=n_ranks)
+            log(f"campaign {camp.name}: {len(cs)} cases, {len(rep.skipped)} already done, {len(todo)} to run on "
+                f"{'%d MPI ranks (%d workers)' % (n_ranks, n_ranks - 1) if n_ranks > 1 else device}")
+            return cs, todo, rep
 
-    if n_ranks > 1:
-        try:
-            cases, todo, rep = prepare()
-        except BaseException:  # release the workers waiting in MPICommExecutor, then report
-            from mpi4py import MPI
-            from mpi4py.futures import MPICommExecutor
-
-            with MPICommExecutor(MPI.COMM_WORLD, root=0):
-                pass
-            raise
-    else:
-        cases, todo, rep = prepare()
-    root_attrs = {"campaign_name": camp.name, "campaign_toml": camp.text}
-    fresh = [overwrite or not out.exists()]
-    t0 = time.time()
-
-    def commit(rec, case: Case) -> None:
-        rec.extra = dict(rec.extra)
-        rec.extra.update({"campaign": camp.name, "label": case.label})
-        atomic_append(out, [(case.id, rec)], fresh=fresh[0], root_attrs=root_attrs)
-        fresh[0] = False
-        (rep.ok if rec.status == "ok" else rep.failed).append(case.id)
-        msg = f"{case.id}: {rec.status}, {0 if rec.S_r is None else len(rec)} states, {rec.wall_s:.1f} s"
-        if rec.status != "ok":
-            msg += f" ({rec.diagnosis[:160]})"
-        log(msg)
-
-    from rev2dike.progress import progress
-
-    with progress(len(todo), desc=f"campaign {camp.name}", unit="case") as bar:
         if n_ranks > 1:
-            from mpi4py import MPI
-            from mpi4py.futures import MPICommExecutor, as_completed
+            try:
+                cases, todo, rep = prepare()
+            except BaseException:  # release the workers waiting in MPICommExecutor, then report
+                from mpi4py import MPI
+                from mpi4py.futures import MPICommExecutor
 
-            with MPICommExecutor(MPI.COMM_WORLD, root=0) as ex:
-                futs = {ex.submit(run_case, c.id, c.scene_toml, device, str(camp.base_dir),
-                                  device.startswith("cuda"), str(ckpt_dir / f"{c.id}.npz")): c for c in todo}
-                for f in as_completed(futs):
-                    commit(f.result(), futs[f])
-                    bar.update(1)
+                with MPICommExecutor(MPI.COMM_WORLD, root=0):
+                    pass
+                raise
         else:
-            for c in todo:
-                commit(run_case(c.id, c.scene_toml, device, str(camp.base_dir),
-                                checkpoint=str(ckpt_dir / f"{c.id}.npz")), c)
-                bar.update(1)
-    if ckpt_dir.exists() and not any(ckpt_dir.iterdir()):
-        ckpt_dir.rmdir()
-    rep.wall_s = time.time() - t0
-    return rep
+            cases, todo, rep = prepare()
+        root_attrs = {"campaign_name": camp.name, "campaign_toml": camp.text}
+        fresh = [overwrite or not out.exists()]
+        t0 = time.time()
+
+        def commit(rec, case: Case) -> None:
+            rec.extra = dict(rec.extra)
+            rec.extra.update({"campaign": camp.name, "label": case.label})
+            atomic_append(out, [(case.id, rec)], fresh=fresh[0], root_attrs=root_attrs)
+            fresh[0] = False
+            (rep.ok if rec.status == "ok" else rep.failed).append(case.id)
+            msg = f"{case.id}: {rec.status}, {0 if rec.S_r is None else len(rec)} states, {rec.wall_s:.1f} s"
+            if rec.status != "ok":
+                msg += f" ({rec.diagnosis[:160]})"
+            log(msg)
+
+        from rev2dike.progress import progress
+
+        with progress(len(todo), desc=f"campaign {camp.name}", unit="case") as bar:
+            if n_ranks > 1:
+                from mpi4py import MPI
+                from mpi4py.futures import MPICommExecutor, as_completed
+
+                with MPICommExecutor(MPI.COMM_WORLD, root=0) as ex:
+                    futs = {ex.submit(run_case, c.id, c.scene_toml, device, str(camp.base_dir),
+                                      device.startswith("cuda"), str(ckpt_dir / f"{c.id}.npz")): c for c in todo}
+                    for f in as_completed(futs):
+                        commit(f.result(), futs[f])
+                        bar.update(1)
+            else:
+                for c in todo:
+                    commit(run_case(c.id, c.scene_toml, device, str(camp.base_dir),
+                                    checkpoint=str(ckpt_dir / f"{c.id}.npz")), c)
+                    bar.update(1)
+        if ckpt_dir.exists() and not any(ckpt_dir.iterdir()):
+            ckpt_dir.rmdir()
+        rep.wall_s = time.time() - t0
+        return rep

@@ -786,6 +786,105 @@ def cleanup_partial(path: str | Path) -> list[Path]:
     return gone
 
 
+# ----------------------------------------------------------------------------------------------- one writer
+
+def lock_path(path: str | Path) -> Path:
+    """The lock file of the dataset ``path``: ``.<name>.lock`` next to it."""
+    path = Path(path)
+    return path.with_name(f".{path.name}.lock")
+
+
+def check_output(path: str | Path, need_bytes: int = 0) -> Path:
+    """Refuse, before any compute, an output ``path`` that cannot be written: a directory, a path under a file,
+    a directory that cannot be created or written, or a disk with less room than ``need_bytes`` plus two copies of
+    the existing file (each commit of :func:`atomic_append` writes a full copy before the rename)."""
+    import os
+    import shutil
+
+    path = Path(path)
+    require(not path.is_dir(), "--out", str(path), "a dataset file path", "it is a directory")
+    anc = path.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    require(anc.is_dir(), "--out", str(path), "a path whose parent is a directory", f"{anc} is a file")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError("--out", str(path), "a path in a directory that can be created",
+                         f"{path.parent}: {e.strerror}") from None
+    require(os.access(path.parent, os.W_OK | os.X_OK), "--out", str(path), "a path in a writable directory",
+            f"{path.parent} is not writable")
+    require(not path.exists() or os.access(path, os.R_OK | os.W_OK), "--out", str(path),
+            "a file this user can read and write")
+    have = path.stat().st_size if path.exists() else 0
+    need = int(need_bytes) + 2 * have
+    free = shutil.disk_usage(path.parent).free
+    require(free >= need, "--out", str(path), f"a disk with at least {need / 2**20:.1f} MiB free",
+            f"{path.parent} has {free / 2**20:.1f} MiB free")
+    return path
+
+
+class WriterLock:
+    """An exclusive advisory lock (``flock``) on a dataset while one run writes it.
+
+    Each commit of :func:`atomic_append` copies the file and renames the copy over it, so two writers would each
+    replace the other's commits; and a start-up :func:`cleanup_partial` would delete a live writer's temporary
+    file. The runner therefore holds this lock for the whole campaign: a second writer is refused at once with an
+    :class:`InputError` (exit 2) that names the holder. The kernel drops the lock when its process dies (SIGKILL
+    included), so a killed run never leaves a stale lock. ``flock`` is local to one machine (and not reliable on
+    some network file systems)."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.file = lock_path(self.path)
+        self._fd: int | None = None
+
+    def __enter__(self) -> "WriterLock":
+        import fcntl
+        import os
+        import socket
+
+        while True:
+            try:
+                fd = os.open(self.file, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as e:
+                raise InputError("--out", str(self.path), "a path in a writable directory",
+                                 f"cannot create the lock {self.file}: {e.strerror}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+                os.close(fd)
+                raise InputError("--out", str(self.path), "a dataset that no other run is writing",
+                                 f"it is being written by {holder} (lock {self.file}); wait for that run to "
+                                 "finish or choose another --out") from None
+            try:  # the holder before us may have removed the file after we opened it: lock the live one
+                same = os.fstat(fd).st_ino == os.stat(self.file).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since {stamp}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import fcntl
+        import os
+
+        if self._fd is None:
+            return
+        try:
+            self.file.unlink(missing_ok=True)  # unlink while holding: a waiter re-checks the inode (above)
+        finally:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
 # ----------------------------------------------------------------------------------------------- reader
 
 class Dataset:
