@@ -44,7 +44,6 @@ import math
 import os
 import re
 import time
-import tomllib
 from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
@@ -52,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from rev2dike.errors import InputError, InstabilityError, require
+from rev2dike import tomlspec as T
 from rev2dike.tomlspec import number as _num, table as _table
 
 METHODS = ("lattice", "cloud", "dem", "file")
@@ -250,37 +250,35 @@ def _parse_packing(i: int, p: dict, base_dir: Path) -> PackingSpec:
     nm = f"packing[{i}]"
     _table(p, nm, _ALLOWED["packing"])
     name = _name(p.get("name", f"p{i}"), f"{nm}.name")
-    method = p.get("method", "lattice")
-    require(method in METHODS, f"{nm}.method", method, " | ".join(METHODS))
+    method = T.string(p, "method", nm, "lattice", choices=METHODS, allowed=" | ".join(METHODS))
     seeds = _sweep(p, "seeds", nm, [0])
     for j, s in enumerate(seeds):
         require(isinstance(s, int) and not isinstance(s, bool) and s >= 0, f"{nm}.seeds[{j}]", s, "an integer >= 0")
     require(len(set(seeds)) == len(seeds), f"{nm}.seeds", seeds, "distinct seeds")
     material = p.get("material")
-    require(material is None or isinstance(material, str), f"{nm}.material", material, "a material name")
+    if material is not None:
+        T.check_string(material, f"{nm}.material", max_len=64, allowed="a material name of [base.materials.NAME]")
     if method == "file":
         for k in ("arrangement", "cells", "n_grains", "distribution", "D50", "spread", "d_min", "d_max", "sieve_d",
                   "sieve_passing", "porosity", "jitter"):
             require(k not in p, f"{nm}.{k}", p.get(k), "no value for method 'file' (the file gives the grains)")
-        fn = p.get("file")
-        require(isinstance(fn, str), f"{nm}.file", fn, "a packing file (HDF5 of rev_sim.dem.packing.Packing.save "
-                                                      "or CSV x,y,z,r in m)")
-        path = (base_dir / fn).resolve()
-        require(path.exists(), f"{nm}.file", str(path), "an existing file")
+        what = "a packing file (HDF5 of rev_sim.dem.packing.Packing.save or CSV x,y,z,r in m)"
+        fn = T.string(p, "file", nm, max_len=4096, allowed=what)
+        path = T.existing_file(base_dir / fn, f"{nm}.file", "an existing " + what[2:]).resolve()
         require(seeds == [0] or "seeds" not in p, f"{nm}.seeds", seeds, "no seeds for method 'file' (one packing)")
         return PackingSpec(name, method, "", 0, 0, "", 0.0, 0.0, (), (), None, 0.0, (0,), str(path), material)
     require("file" not in p, f"{nm}.file", p.get("file"), f"no file for method {method!r}")
-    dist = p.get("distribution", "uniform")
-    require(dist in DISTRIBUTIONS, f"{nm}.distribution", dist, " | ".join(DISTRIBUTIONS))
+    dist = T.string(p, "distribution", nm, "uniform", choices=DISTRIBUTIONS, allowed=" | ".join(DISTRIBUTIONS))
     sd, sp = (), ()
     if dist == "sieve":
         for k in ("D50", "spread", "d_min", "d_max"):
             require(k not in p, f"{nm}.{k}", p.get(k), "no value with distribution 'sieve' (give sieve_d, sieve_passing)")
         from rev_sim.dem.packing import SizeDistribution
 
-        sd, sp = p.get("sieve_d"), p.get("sieve_passing")
-        require(isinstance(sd, list) and isinstance(sp, list), f"{nm}.sieve_d", sd,
-                "sieve sizes (m) and sieve_passing (percent) as two lists")
+        sd = T.numbers(p.get("sieve_d"), f"{nm}.sieve_d", min_len=2, lo=0, lo_open=True, unit="m",
+                       allowed="sieve sizes (m), at least two, > 0")
+        sp = T.numbers(p.get("sieve_passing"), f"{nm}.sieve_passing", length=len(sd), lo=0, hi=100,
+                       allowed=f"{len(sd)} percentages passing in [0, 100], one per sieve size")
         require(max(sd) < 0.1, f"{nm}.sieve_d", sd, "sizes in metres", "inconsistent units?")
         sdist = SizeDistribution.sieve(sd, sp)
         d_min, d_max = sdist.d_min, sdist.d_max
@@ -303,12 +301,12 @@ def _parse_packing(i: int, p: dict, base_dir: Path) -> PackingSpec:
     jitter = 0.0
     cells = 0
     if method == "lattice":
-        require(arrangement in ARRANGEMENTS, f"{nm}.arrangement", arrangement, " | ".join(ARRANGEMENTS))
+        T.check_string(arrangement, f"{nm}.arrangement", choices=ARRANGEMENTS, allowed=" | ".join(ARRANGEMENTS))
         cells = _num(p, "cells", nm, 2, lo=1, hi=64, integer=True)
         per = 1 if arrangement == "sc" else 2
         n = per * cells ** 3
         if "n_grains" in p:
-            require(p["n_grains"] == n, f"{nm}.n_grains", p["n_grains"],
+            require(type(p["n_grains"]) is int and p["n_grains"] == n, f"{nm}.n_grains", p["n_grains"],
                     f"{n} (= {per} x cells^3 for a {arrangement} lattice of {cells} cells), or leave it out")
         jitter = _num(p, "jitter", nm, 0.05, lo=0, hi=0.25)
         require(method != "lattice" or arrangement == "bcc" or cells >= 2, f"{nm}.cells", cells,
@@ -370,8 +368,7 @@ def _check_porosity(spec: PackingSpec, nm: str) -> None:
 def _parse_path(i: int, p: dict) -> PathSpec:
     nm = f"path[{i}]"
     _table(p, nm, _ALLOWED["path"])
-    kind = p.get("kind")
-    require(kind in PATH_KINDS, f"{nm}.kind", kind, " | ".join(PATH_KINDS))
+    kind = T.string(p, "kind", nm, choices=PATH_KINDS, allowed=" | ".join(PATH_KINDS))
     name = _name(p.get("name", kind.replace("main_", "m")), f"{nm}.name")
     inc = _num(p, "increment_S_r", nm, 0.05, lo=0, lo_open=True, hi=0.5)
     relax = _num(p, "relax_steps", nm, lo=1, integer=True) if "relax_steps" in p else None
@@ -405,21 +402,24 @@ def _parse_path(i: int, p: dict) -> PathSpec:
 
 def parse_campaign(text: str, base_dir: str | Path = ".") -> Campaign:
     """Parse and validate a campaign (TOML text); does not expand it (see :func:`expand`)."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError("campaign", "TOML", "valid TOML", str(e)) from None
+    d = T.parse_toml(text, "campaign", "TOML")
     base_dir = Path(base_dir)
-    _table(d, "campaign file", _TOP)
+    _table(d, "", _TOP)
     c = _table(d.get("campaign", {}), "campaign", _ALLOWED["campaign"])
     name = _name(c.get("name"), "campaign.name") if "name" in c else None
     require(name is not None, "campaign.name", None, "a name (required)")
     desc = c.get("description", "")
-    require(isinstance(desc, str), "campaign.description", desc, "a string")
+    require(isinstance(desc, str) and len(desc) <= 4000, "campaign.description", desc, "a string")
     seed = _num(c, "seed", "campaign", 0, lo=0, integer=True)
 
     base = d.get("base", {})
     _table(base, "base", _BASE_ALLOWED)
+    for t, v in base.items():
+        _table(v, f"base.{t}", set(v) if isinstance(v, dict) else set())
+        if t == "materials":
+            for mn, m in v.items():
+                _table(m, f"base.materials.{mn}", set(m) if isinstance(m, dict) else set())
+        _check_base_values(v, f"base.{t}")
     for t, forb in _BASE_FORBIDDEN.items():
         if t in base:
             bad = sorted(set(base[t]) & forb)
@@ -427,6 +427,8 @@ def parse_campaign(text: str, base_dir: str | Path = ".") -> Campaign:
                     "no value: the campaign sets it per case ([resolution], the packing, the case label)")
     if "initial" in base:
         ik = base["initial"].get("kind", "bridges")
+        T.check_string(ik, "base.initial.kind", choices=("bridges",),
+                       allowed="'bridges' (the paths start from the seeded pendular state)")
         require(ik == "bridges", "base.initial.kind", ik, "'bridges' (the paths start from the seeded pendular state)")
         require(not set(base["initial"]) - {"kind"}, "base.initial", sorted(base["initial"]),
                 "only kind; the seeding sizes are [seeding] gap_max_D50 / droplet_radius_D50")
@@ -490,8 +492,31 @@ def parse_campaign(text: str, base_dir: str | Path = ".") -> Campaign:
 
 def load_campaign(path: str | Path) -> Campaign:
     p = Path(path)
-    require(p.exists(), "campaign", str(p), "an existing TOML file")
-    return parse_campaign(p.read_text(), p.parent)
+    return parse_campaign(T.read_text(p, "campaign", "an existing UTF-8 TOML file"), p.parent)
+
+
+def _check_base_values(v, name: str) -> None:
+    """[base] values the scene writer can write: tables of scalars (a number, a string, a boolean) and lists of
+    them; the scene validator checks what they mean."""
+    if isinstance(v, dict):
+        for k, x in v.items():
+            _check_base_values(x, f"{name}.{k}")
+    elif isinstance(v, list):
+        for i, x in enumerate(v):
+            require(not isinstance(x, dict), f"{name}[{i}]", x, "a number, string, boolean or a list of them")
+            _check_base_values(x, f"{name}[{i}]")
+    elif isinstance(v, float):
+        require(math.isfinite(v), name, v, "a finite number", "inf and nan are not allowed")
+    else:
+        require(isinstance(v, (int, str, bool)), name, v, "a number, string, boolean or a list of them")
+
+
+def check_mlups(mlups) -> float | None:
+    """``--mlups``: None (the device's default) or a finite throughput > 0 (million lattice updates per second)."""
+    if mlups is None:
+        return None
+    return T.check_number(mlups, "--mlups", lo=0, lo_open=True,
+                          allowed="a finite throughput > 0 (million lattice updates per second)")
 
 
 # ----------------------------------------------------------------------------------------------- packings
@@ -533,15 +558,25 @@ def make_grains(spec: PackingSpec, seed: int) -> Grains:
 
 def _load_grains(spec: PackingSpec) -> Grains:
     p = Path(spec.file)
+    field_ = f"packing {spec.name}.file"
     if p.suffix in (".h5", ".hdf5"):
         from rev_sim.dem.packing import Packing
 
-        pk = Packing.load(p)
-        c, r = np.asarray(pk.positions, float), np.asarray(pk.radii, float)
-        lo, hi = np.asarray(pk.lo, float), np.asarray(pk.hi, float)
+        what = "an HDF5 packing written by rev_sim.dem.packing.Packing.save (radii, positions, lo, hi)"
+        T.existing_file(p, field_, what)
+        try:
+            pk = Packing.load(p)
+            c, r = np.asarray(pk.positions, float), np.asarray(pk.radii, float)
+            lo, hi = np.asarray(pk.lo, float), np.asarray(pk.hi, float)
+        except Exception as e:  # noqa: BLE001 - h5py raises OSError, KeyError, ... on a junk or foreign file
+            hint = "not an HDF5 file" if isinstance(e, OSError) else "not a packing file"
+            raise InputError(field_, str(p), what, hint) from None
+        require(c.ndim == 2 and c.shape[1:] == (3,) and r.shape == (len(c),) and lo.shape == (3,)
+                and hi.shape == (3,) and bool(np.all(np.isfinite(c)) and np.all(np.isfinite(r))
+                                              and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))),
+                field_, str(p), what, "arrays of the wrong shape or not finite")
     else:
-        arr = np.loadtxt(p, delimiter=",", ndmin=2, comments="#")
-        require(arr.ndim == 2 and arr.shape[1] == 4, f"packing {spec.name}.file", str(p), "4 columns x,y,z,r (m)")
+        arr = np.asarray(T.csv_rows(p, field_, 4, "a UTF-8 CSV of numbers x,y,z,r (m), one grain a line"), float)
         c, r = arr[:, :3], arr[:, 3]
         lo, hi = (c - r[:, None]).min(0), (c + r[:, None]).max(0)
     require(len(r) >= 2 and bool(np.all(r > 0)), f"packing {spec.name}.file", str(p), "at least 2 grains, radii > 0")
@@ -714,6 +749,7 @@ def estimate(cases: list[Case], device: str = "cpu", mlups: float | None = None)
     """Cost of a campaign: lattice node-steps, seconds at ``mlups`` (default ``MLUPS`` of the device kind) and
     bytes of device memory per case."""
     kind = "cuda" if device.startswith("cuda") else "cpu"
+    mlups = check_mlups(mlups)
     rate = float(mlups if mlups is not None else MLUPS[kind])
     bpn = bytes_per_node()
     rows = []

@@ -38,13 +38,13 @@ coupling of :mod:`rev_sim.coupling` (its step ratio is checked when the engine i
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from rev2dike.errors import InputError, require
+from rev2dike import tomlspec as T
 from rev2dike.tomlspec import number as _num, table as _table
 
 PROCESS_KINDS = ("equilibrate", "evaporate", "condense", "cycle", "release")
@@ -151,24 +151,21 @@ class Scene:
 
 def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
     """Parse and validate a scene from TOML text (file references are relative to ``base_dir``)."""
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError("scene", "TOML", "valid TOML", str(e)) from None
-    _table(d, "scene file", _TOP)
+    d = T.parse_toml(text, "scene", "TOML")
+    _table(d, "", _TOP)
     sc = _table(d.get("scene", {}), "scene", _ALLOWED["scene"])
     name = sc.get("name", "scene")
     require(isinstance(name, str) and 0 < len(name) <= 48 and "/" not in name, "scene.name", name,
             "a name of 1-48 characters without '/'")
+    if "description" in sc:
+        T.string(sc, "description", "scene", max_len=4000)
     seed = _num(sc, "seed", "scene", 0, lo=0, integer=True)
 
     # domain
     dm = _table(d.get("domain", {}), "domain", _ALLOWED["domain"])
-    kind = dm.get("kind", "box")
-    require(kind in ("box", "periodic"), "domain.kind", kind, "box or periodic")
-    size = dm.get("size")
-    require(isinstance(size, list) and len(size) == 3 and all(isinstance(x, (int, float)) and x > 0 for x in size),
-            "domain.size", size, "three lengths > 0 in m")
+    kind = T.string(dm, "kind", "domain", "box", choices=("box", "periodic"))
+    size = T.numbers(dm.get("size"), "domain.size", length=3, lo=0, lo_open=True, unit="m",
+                     allowed="three lengths > 0 in m")
     require(max(size) < 1.0, "domain.size", size, "lengths in metres (< 1 m)", "inconsistent units?")
     dx = _num(dm, "dx", "domain", lo=0.0, lo_open=True)
     require(dx < min(size) / 8, "domain.dx", dx, f"a spacing below min(size)/8 = {min(size) / 8:g} m")
@@ -183,43 +180,40 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
     for mname, m in mt.items():
         _table(m, f"materials.{mname}", _ALLOWED["material"])
         mats[mname] = Material(mname,
-                               _num(m, "density", f"materials.{mname}", 2600.0, lo=0, lo_open=True, hi=3e4),
-                               _num(m, "young", f"materials.{mname}", 110e6, lo=0, lo_open=True),
-                               _num(m, "friction_deg", f"materials.{mname}", 30.0, lo=0, hi=89),
+                               _num(m, "density", f"materials.{mname}", 2600.0, lo=0, lo_open=True, hi=3e4,
+                                    unit="kg/m^3", plausible_range=(500.0, 2.0e4, "grain density")),
+                               _num(m, "young", f"materials.{mname}", 110e6, lo=0, lo_open=True, unit="Pa",
+                                    plausible_range=(1e5, 1e12, "Young's modulus in Pa, not MPa")),
+                               _num(m, "friction_deg", f"materials.{mname}", 30.0, lo=0, hi=89, unit="deg"),
                                _num(m, "damping", f"materials.{mname}", 0.2, lo=0, hi=1),
                                _num(m, "alpha_t", f"materials.{mname}", 0.3, lo=0, hi=1))
 
     # grains
     gr = _table(d.get("grains", {}), "grains", _ALLOWED["grains"])
-    src = gr.get("source", "list")
-    require(src in ("list", "file"), "grains.source", src, "list or file")
+    src = T.string(gr, "source", "grains", "list", choices=("list", "file"))
     if src == "file":
-        fn = gr.get("file")
-        require(isinstance(fn, str), "grains.file", fn, "a CSV file x,y,z,r (m), one grain a line")
-        p = Path(base_dir) / fn
-        require(p.exists(), "grains.file", str(p), "an existing file")
-        try:
-            arr = np.loadtxt(p, delimiter=",", ndmin=2, comments="#")
-        except ValueError as e:
-            raise InputError("grains.file", str(p), "a CSV of numbers x,y,z,r (m), one grain a line", str(e)) from None
-        require(arr.shape[1] == 4, "grains.file", str(p), "4 columns x,y,z,r (m)")
+        fn = T.string(gr, "file", "grains", max_len=4096, allowed="a CSV file x,y,z,r (m), one grain a line")
+        arr = np.asarray(T.csv_rows(Path(base_dir) / fn, "grains.file", 4,
+                                    "a UTF-8 CSV of numbers x,y,z,r (m), one grain a line"), dtype=np.float64)
         cen, rad = arr[:, :3], arr[:, 3]
     else:
-        try:
-            cen = np.asarray(gr.get("centres", []), dtype=np.float64).reshape(-1, 3)
-        except (ValueError, TypeError):
-            raise InputError("grains.centres", gr.get("centres"), "a list of [x, y, z] triples (m)") from None
-        try:
-            rad = np.asarray(gr.get("radii", []), dtype=np.float64).reshape(-1)
-        except (ValueError, TypeError):
-            raise InputError("grains.radii", gr.get("radii"), "a list of radii (m)") from None
+        cl = gr.get("centres", [])
+        require(isinstance(cl, list), "grains.centres", cl, "a list of [x, y, z] triples (m)")
+        for i, c in enumerate(cl):
+            require(isinstance(c, list) and len(c) == 3, "grains.centres", c, "a list of [x, y, z] triples (m)",
+                    f"centre {i}")
+            for x in c:
+                T.check_number(x, "grains.centres", allowed="a list of [x, y, z] triples of finite numbers (m)")
+        cen = np.asarray(cl, dtype=np.float64).reshape(-1, 3)
+        rad = np.asarray(T.numbers(gr.get("radii", []), "grains.radii", unit="m", indexed=False), dtype=np.float64)
         require(len(cen) == len(rad), "grains.radii", len(rad), f"one radius per centre ({len(cen)})")
     require(np.all(np.isfinite(cen)) and np.all(np.isfinite(rad)) and np.all(rad > 0), "grains", "radii/centres",
             "finite centres and radii > 0 (m)")
     if len(rad):
         require(rad.max() < 1.0, "grains.radii", float(rad.max()), "radii in metres", "inconsistent units?")
         nodes = rad.min() / dx
-        mnr = float(d.get("lbm", {}).get("min_nodes_per_radius", MIN_NODES_PER_RADIUS))
+        mnr = _num(_table(d.get("lbm", {}), "lbm", _ALLOWED["lbm"]), "min_nodes_per_radius", "lbm",
+                   MIN_NODES_PER_RADIUS, lo=1)
         require(nodes >= mnr, "domain.dx", dx,
                 f"a spacing that resolves the smallest grain (R = {rad.min():g} m) with >= {mnr:g} nodes across "
                 f"its radius (dx <= {rad.min() / mnr:g} m)", f"now {nodes:.2f} nodes")
@@ -227,6 +221,8 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
             inside = np.all(cen - rad[:, None] >= -1e-12) and np.all(cen + rad[:, None] <= np.asarray(size) + 1e-12)
             require(bool(inside), "grains.centres", "outside", "grains inside the box [0, size]")
     mname = gr.get("material")
+    if mname is not None:
+        T.check_string(mname, "grains.material", allowed="the name of a material defined in [materials.NAME]")
     if len(rad) and mname is None:
         require(len(mats) <= 1, "grains.material", None,
                 "the name of one of the materials defined: " + ", ".join(mats),
@@ -238,22 +234,27 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
             mname = "default"
     if mname is not None:
         require(mname in mats, "grains.material", mname,
-                "a material defined in [materials.NAME]: " + (", ".join(mats) or "none defined"))
+                "a material defined in [materials.NAME]: " + (", ".join(mats) or "none defined"),
+                T._did_you_mean(mname, mats))
     material = mats.get(mname, Material("default"))
     fixed = gr.get("fixed", True)
     require(isinstance(fixed, bool), "grains.fixed", fixed, "true or false")
 
     # fluid, wetting
     fl = _table(d.get("fluid", {}), "fluid", _ALLOWED["fluid"])
-    fluid = {"gamma": _num(fl, "gamma", "fluid", 0.072, lo=0, lo_open=True, hi=10.0),
-             "rho_l": _num(fl, "rho_l", "fluid", 1000.0, lo=0, lo_open=True),
+    fluid = {"gamma": _num(fl, "gamma", "fluid", 0.072, lo=0, lo_open=True, hi=10.0, unit="N/m",
+                           plausible_range=(0.005, 0.5, "surface tension; water 0.072 N/m")),
+             "rho_l": _num(fl, "rho_l", "fluid", 1000.0, lo=0, lo_open=True, unit="kg/m^3",
+                           plausible_range=(100.0, 2.0e4, "liquid density; water 1000 kg/m^3")),
              "rho_g": _num(fl, "rho_g", "fluid", 1.0, lo=0, lo_open=True),
              "nu_l": _num(fl, "nu_l", "fluid", 1e-6, lo=0, lo_open=True, hi=1.0),
              "nu_g": _num(fl, "nu_g", "fluid", 1.5e-5, lo=0, lo_open=True, hi=1.0)}
     require(fluid["rho_l"] > fluid["rho_g"], "fluid.rho_l", fluid["rho_l"], f"> rho_g = {fluid['rho_g']}")
     wt = _table(d.get("wetting", {}), "wetting", _ALLOWED["wetting"])
-    th_d = _num(wt, "theta_drying", "wetting", 30.0, lo=0, lo_open=True, hi=179.9)
-    th_w = _num(wt, "theta_wetting", "wetting", th_d, lo=0, lo_open=True, hi=179.9)
+    th_d = _num(wt, "theta_drying", "wetting", 30.0, lo=0, lo_open=True, hi=179.9, unit="deg",
+                plausible_range=(1.6, 179.9, "a contact angle in degrees, not radians"))
+    th_w = _num(wt, "theta_wetting", "wetting", th_d, lo=0, lo_open=True, hi=179.9, unit="deg",
+                plausible_range=(1.6, 179.9, "a contact angle in degrees, not radians"))
     require(th_w >= th_d, "wetting.theta_wetting", th_w,
             f">= theta_drying = {th_d} (the advancing angle is not below the receding one)")
 
@@ -266,7 +267,9 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
            "tol": _num(lb, "tol", "lbm", 1e-4, lo=0, lo_open=True),
            "max_steps": _num(lb, "max_steps", "lbm", 10**7, lo=1, integer=True),
            "min_nodes_per_radius": _num(lb, "min_nodes_per_radius", "lbm", MIN_NODES_PER_RADIUS, lo=1),
-           "storage": lb.get("storage", "float32"),
+           "storage": T.string(lb, "storage", "lbm", "float32", choices=("float32", "float16"),
+                               allowed="float32 or float16 (populations stored in half precision, arithmetic in "
+                                       "float32)"),
            "rest_tol": _num(lb, "rest_tol", "lbm", 1e-2, lo=0, lo_open=True),
            "rest_umax": _num(lb, "rest_umax", "lbm", 1e-3, lo=0, lo_open=True)}
     require(lbm["storage"] in ("float32", "float16"), "lbm.storage", lbm["storage"],
@@ -278,23 +281,20 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
                 "n": _num(cp, "n", "coupling", 1, lo=1, integer=True),
                 "m": _num(cp, "m", "coupling", 1, lo=1, integer=True),
                 "max_shift": _num(cp, "max_shift", "coupling", 0.5, lo=0, lo_open=True, hi=4.0),
-                "allow_large_shift": cp.get("allow_large_shift", False)}
-    require(isinstance(coupling["allow_large_shift"], bool), "coupling.allow_large_shift",
-            coupling["allow_large_shift"], "true or false")
+                "allow_large_shift": T.boolean(cp, "allow_large_shift", "coupling", False)}
     cf = _table(d.get("confinement", {}), "confinement", _ALLOWED["confinement"])
-    ck = cf.get("kind", "none")
-    require(ck in ("none", "servo", "walls"), "confinement.kind", ck, "none, servo or walls")
-    confinement = {"kind": ck, "stress": _num(cf, "stress", "confinement", 0.0, lo=0) if ck == "servo" else 0.0,
-                   "box": None}
+    ck = T.string(cf, "kind", "confinement", "none", choices=("none", "servo", "walls"))
+    stress = _num(cf, "stress", "confinement", 0.0, lo=0, unit="Pa")
+    confinement = {"kind": ck, "stress": stress if ck == "servo" else 0.0, "box": None}
     if ck != "none":
         require(kind == "box", "confinement.kind", ck, "none for a periodic cell (walls need a box)")
     if ck == "servo":
         require(confinement["stress"] > 0, "confinement.stress", confinement["stress"], "a stress > 0 Pa")
     if "box" in cf:
         bx = cf["box"]
-        ok = (isinstance(bx, list) and len(bx) == 2 and all(isinstance(b, list) and len(b) == 3 for b in bx)
-              and all(isinstance(v, (int, float)) for b in bx for v in b))
-        require(ok, "confinement.box", bx, "[[x0, y0, z0], [x1, y1, z1]] (m)")
+        require(isinstance(bx, list) and len(bx) == 2, "confinement.box", bx, "[[x0, y0, z0], [x1, y1, z1]] (m)")
+        for i, b in enumerate(bx):
+            T.numbers(b, f"confinement.box[{i}]", length=3, unit="m", allowed="[[x0, y0, z0], [x1, y1, z1]] (m)")
         lo_b, hi_b = np.asarray(bx[0], float), np.asarray(bx[1], float)
         require(bool(np.all(hi_b > lo_b) and np.all(lo_b >= 0) and np.all(hi_b <= np.asarray(size) + 1e-12)),
                 "confinement.box", bx, "lo < hi inside the domain [0, size]")
@@ -304,28 +304,30 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
             require(bool(inside), "confinement.box", bx, "a box that contains every grain (overlaps <= 0.01 R)")
         confinement["box"] = (tuple(lo_b), tuple(hi_b))
     dmt = _table(d.get("dem", {}), "dem", _ALLOWED["dem"])
-    grav = dmt.get("gravity", [0.0, 0.0, 0.0])
-    require(isinstance(grav, list) and len(grav) == 3 and all(isinstance(v, (int, float)) for v in grav)
-            and float(np.linalg.norm(grav)) < 1e3, "dem.gravity", grav, "three accelerations (m/s^2, |g| < 1000)")
+    grav = T.numbers(dmt.get("gravity", [0.0, 0.0, 0.0]), "dem.gravity", length=3,
+                     allowed="three accelerations (m/s^2, |g| < 1000)")
+    require(float(np.linalg.norm(grav)) < 1e3, "dem.gravity", grav, "three accelerations (m/s^2, |g| < 1000)")
     dem = {"gravity": np.asarray(grav, float), "dt_safety": _num(dmt, "dt_safety", "dem", 0.5, lo=0, lo_open=True,
                                                                   hi=1.0)}
 
     it = _table(d.get("initial", {}), "initial", _ALLOWED["initial"])
-    ik = it.get("kind", "dry")
-    require(ik in INITIAL_KINDS, "initial.kind", ik, " | ".join(INITIAL_KINDS))
+    ik = T.string(it, "kind", "initial", "dry", choices=INITIAL_KINDS, allowed=" | ".join(INITIAL_KINDS))
     initial = {"kind": ik}
+    for k in ("gap_max", "droplet_radius"):   # typed even where the kind does not use them
+        if k in it and ik != "bridges":
+            _num(it, k, "initial", lo=0, unit="m")
     if ik == "bridges":
         initial["gap_max"] = _num(it, "gap_max", "initial", lo=0)
         initial["droplet_radius"] = _num(it, "droplet_radius", "initial", lo=0, lo_open=True)
         require(initial["droplet_radius"] / dx >= 2, "initial.droplet_radius", initial["droplet_radius"],
                 f"a radius of at least 2 dx = {2 * dx:g} m")
     if ik == "droplets":
-        try:
-            dr = np.asarray(it.get("droplets", []), dtype=np.float64).reshape(-1, 4) if it.get("droplets") else None
-        except (ValueError, TypeError):
-            raise InputError("initial.droplets", it.get("droplets"), "a list of [x, y, z, r] (m)") from None
-        require(dr is not None and len(dr) and np.all(dr[:, 3] > 0), "initial.droplets", it.get("droplets"),
-                "a list of [x, y, z, r] (m), r > 0")
+        dl = it.get("droplets")
+        require(isinstance(dl, list) and len(dl) > 0, "initial.droplets", dl, "a list of [x, y, z, r] (m), r > 0")
+        dr = np.asarray([T.numbers(x, f"initial.droplets[{i}]", length=4, unit="m",
+                                   allowed="[x, y, z, r] (m), r > 0") for i, x in enumerate(dl)],
+                        dtype=np.float64).reshape(-1, 4)
+        require(bool(np.all(dr[:, 3] > 0)), "initial.droplets", dl, "a list of [x, y, z, r] (m), r > 0")
         initial["droplets"] = dr
     require(ik in ("dry", "saturated") or len(rad) > 0 or ik == "droplets", "initial.kind", ik,
             "dry or saturated for a scene without grains")
@@ -336,8 +338,7 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
     for i, p in enumerate(pl):
         nm = f"process[{i}]"
         require(isinstance(p, dict), nm, p, "a table")
-        pk = p.get("kind")
-        require(pk in PROCESS_KINDS, f"{nm}.kind", pk, " | ".join(PROCESS_KINDS))
+        pk = T.string(p, "kind", nm, choices=PROCESS_KINDS, allowed=" | ".join(PROCESS_KINDS))
         _table(p, nm, _ALLOWED[pk])
         if pk == "equilibrate":
             procs.append(Process(pk, steps=_num(p, "steps", nm, lbm["relax_steps"], lo=1, integer=True)))
@@ -354,13 +355,11 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
             continue
         relax = _num(p, "relax_steps", nm, lbm["relax_steps"], lo=1, integer=True)
         if pk == "cycle":
-            rev = p.get("reversals")
-            require(isinstance(rev, list) and len(rev) > 0 and all(isinstance(x, (int, float)) for x in rev),
-                    f"{nm}.reversals", rev, "a list of S_r values in [0, 1]")
+            rev = T.numbers(p.get("reversals"), f"{nm}.reversals", min_len=1,
+                            allowed="a list of S_r values in [0, 1]")
             for j, x in enumerate(rev):
                 require(0.0 <= x <= 1.0, f"{nm}.reversals[{j}]", x, "an S_r in [0, 1]")
-            start = p.get("start", "drying")
-            require(start in ("drying", "wetting"), f"{nm}.start", start, "drying or wetting")
+            start = T.string(p, "start", nm, "drying", choices=("drying", "wetting"))
             for j in range(1, len(rev)):
                 down = (start == "drying") == (j % 2 == 0)
                 require((rev[j] < rev[j - 1]) if down else (rev[j] > rev[j - 1]), f"{nm}.reversals[{j}]", rev[j],
@@ -376,10 +375,9 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
         procs.append(Process(pk, target_S_r=ts, target_volume=tv,
                              increments=_num(p, "increments", nm, 10, lo=1, integer=True), relax_steps=relax))
     ou = _table(d.get("output", {}), "output", _ALLOWED["output"])
-    for k in ("vtk", "duriez_wan"):
-        require(isinstance(ou.get(k, False), bool), f"output.{k}", ou.get(k), "true or false")
-    output = {"vtk": ou.get("vtk", False), "every": _num(ou, "every", "output", 1, lo=1, integer=True),
-              "duriez_wan": ou.get("duriez_wan", True)}
+    output = {"vtk": T.boolean(ou, "vtk", "output", False),
+              "every": _num(ou, "every", "output", 1, lo=1, integer=True),
+              "duriez_wan": T.boolean(ou, "duriez_wan", "output", True)}
     s = Scene(name, seed, kind, np.asarray(size, np.float64), dx, cen, rad, material, fixed, fluid, th_d, th_w, lbm,
               coupling, confinement, initial, procs, output, text, mats, dem)
     if s.plan()["dem"]:
@@ -389,8 +387,7 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
 
 def load_scene(path: str | Path) -> Scene:
     p = Path(path)
-    require(p.exists(), "scene", str(p), "an existing TOML file")
-    return parse_scene(p.read_text(), p.parent)
+    return parse_scene(T.read_text(p, "scene", "an existing UTF-8 TOML file"), p.parent)
 
 
 def units_of(scene: Scene):
