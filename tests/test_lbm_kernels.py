@@ -96,6 +96,31 @@ def test_traffic_counts():
     assert codegen.bytes_per_node("D3Q19") > codegen.bytes_per_node("D3Q7")
 
 
+def test_traffic_floors_of_the_aa_step():
+    """The byte counts the bench divides by (issue #20): the AA pair as implemented (280 B D3Q7, 424 B D3Q19 in
+    float32; 168 / 240 B in float16) and the fused floors (f and g read and written once plus the solid flag)."""
+    for phase, impl, impl16 in (("D3Q7", 280, 168), ("D3Q19", 424, 240)):
+        Qg = 7 if phase == "D3Q7" else 19
+        fl = codegen.traffic_floors(phase)
+        assert fl["implemented"] == codegen.bytes_per_node(phase, "aa") == impl
+        assert codegen.traffic_floors(phase, "float16")["implemented"] == impl16
+        assert fl["fused"] == 2 * 4 * (19 + Qg) + 4 and fl["fused_float16"] == 2 * 2 * (19 + Qg) + 4
+        assert fl["populations_once"] < fl["fused_float16"] < fl["fused"] < fl["implemented"]
+
+
+def test_bench_lbm_reports_the_memcpy_bound(tmp_path):
+    """``bench lbm`` on the CPU: the memcpy bound measured in the same run and the fraction against it."""
+    from rev2dike.contract import run_case
+    from rev2dike.registry import cases_of
+
+    res = run_case(cases_of("bench")["lbm"], "ci", "cpu", tmp_path, {"steps": 2})
+    m = {k: x.value for k, x in res.metrics.items()}
+    assert res.passed and m["memcpy_GB_s"] > 0
+    assert abs(m["fraction_of_memcpy"] - m["effective_GB_s"] / m["memcpy_GB_s"]) < 1e-9
+    assert m["bytes_floor_fused"] == codegen.traffic_floors("D3Q7")["fused"]
+    assert m["MLUPS_at_memcpy_fused"] > m["MLUPS_at_memcpy_implemented"]
+
+
 def test_geometric_wetting_distance_list():
     """The experimental geometric h (wetting_h=None) of the boundary list: r - |x - c| clamped to [0.25, 1.5]."""
     from rev_sim.lbm.solver import PhaseFieldLBM

@@ -1,8 +1,12 @@
-"""``rev2dike bench lbm``: MLUPS, bytes per node per step, effective GB/s and fraction of the copy bandwidth.
+"""``rev2dike bench lbm``: MLUPS, bytes per node per step, effective GB/s and fraction of the memcpy bound.
 
 Bytes per node per step are counted from the loads and stores the generated kernels emit
-(:func:`rev_sim.lbm.codegen.traffic`); the achievable bandwidth is measured in the same run with a plain Warp copy
-kernel (read + write of a 256 MiB float32 array on cuda, 32 MiB on cpu). The bench lattice is a periodic box with a
+(:func:`rev_sim.lbm.codegen.traffic`); the bound is the device-to-device memcpy rate measured in the same run
+(:func:`memcpy_bandwidth`: ``wp.copy`` or torch ``copy_``, the faster, of a 256 MiB float32 array on cuda, 32 MiB
+on cpu), reported as ``memcpy_GB_s`` and ``fraction_of_memcpy``. The plain Warp copy kernel's rate (``copy_GB_s``,
+about half the memcpy rate on an H200) is kept for comparison with older rows. The traffic floors of leaner forms
+of the scheme (:func:`rev_sim.lbm.codegen.traffic_floors`) and the MLUPS each would give at the bound split the
+gap into traffic and efficiency. The bench lattice is a periodic box with a
 droplet (the full two-phase step: phase streaming, wetting on a grain, fused hydro + phase collision).
 
 Kernel: option ``kernel`` (``bench/lbm_bench.py --kernel``), else ``REV2DIKE_LBM_KERNEL``, else the solver default
@@ -43,6 +47,43 @@ def copy_bandwidth(device: str, nbytes: int, reps: int = 10) -> float:
     return 2 * n * 4 / dt / 1e9
 
 
+def memcpy_bandwidth(device: str, nbytes: int, reps: int = 10) -> tuple[float, str]:
+    """The device-to-device copy rate the way the driver does it (read + write bytes per second, GB/s), and how
+    it was measured: ``wp.copy`` of a contiguous array (a ``cudaMemcpy`` on cuda, ``memmove`` on cpu) and
+    torch's ``copy_`` on the same device when torch is present; the faster of the two is the bound."""
+    import warp as wp
+
+    n = nbytes // 4
+    a = wp.ones(n, dtype=wp.float32, device=device)
+    b = wp.zeros(n, dtype=wp.float32, device=device)
+    rates = {}
+    wp.copy(b, a)
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        wp.copy(b, a)
+    wp.synchronize_device(device)
+    rates["wp.copy"] = 2 * n * 4 / ((time.perf_counter() - t0) / reps) / 1e9
+    try:
+        import torch
+    except ImportError:
+        torch = None
+    if torch is not None and (device == "cpu" or torch.cuda.is_available()):
+        dev = "cpu" if device == "cpu" else ("cuda" + device[4:] if device.startswith("cuda") else device)
+        ta = torch.ones(n, dtype=torch.float32, device=dev)
+        tb = torch.zeros(n, dtype=torch.float32, device=dev)
+        tb.copy_(ta)
+        sync = torch.cuda.synchronize if dev.startswith("cuda") else (lambda: None)
+        sync()
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            tb.copy_(ta)
+        sync()
+        rates["torch copy_"] = 2 * n * 4 / ((time.perf_counter() - t0) / reps) / 1e9
+    how = max(rates, key=rates.get)
+    return rates[how], how
+
+
 def bench_lbm(ctx) -> None:
     import warp as wp
 
@@ -79,11 +120,19 @@ def bench_lbm(ctx) -> None:
     gbs = mlups * 1e6 * bpn_tot / 1e9
     nbytes = (256 << 20) if ctx.device.startswith("cuda") else (32 << 20)
     copy = copy_bandwidth(ctx.device, nbytes)
+    memcpy, how = memcpy_bandwidth(ctx.device, nbytes)
     ctx.metric("MLUPS", mlups, unit="Mnode/s")
     ctx.metric("bytes_per_node_step", bpn_tot, unit="B")
     ctx.metric("effective_GB_s", gbs, unit="GB/s")
-    ctx.metric("copy_GB_s", copy, unit="GB/s")
+    ctx.metric("memcpy_GB_s", memcpy, unit="GB/s")
+    ctx.metric("fraction_of_memcpy", gbs / memcpy, unit="-")
+    ctx.metric("copy_GB_s", copy, unit="GB/s")  # a plain Warp copy kernel (the earlier, slower denominator)
     ctx.metric("fraction_of_copy_bandwidth", gbs / copy, unit="-")
+    floors = codegen.traffic_floors(phase, storage)
+    for k in ("fused", "fused_float16"):
+        ctx.metric(f"bytes_floor_{k}", floors[k], unit="B")
+        ctx.metric(f"MLUPS_at_memcpy_{k}", memcpy * 1e3 / floors[k], unit="Mnode/s")
+    ctx.metric("MLUPS_at_memcpy_implemented", memcpy * 1e3 / bpn_tot, unit="Mnode/s")
     ctx.metric("lattice_nodes", n ** 3, unit="nodes")
     ctx.metric("fluid_fraction", fluid / n ** 3, unit="-")
     ctx.metric("steps_timed", steps, unit="steps")
@@ -103,3 +152,7 @@ def bench_lbm(ctx) -> None:
              f"traffic per node: {detail}; wetting {wet_b:.2f} B/node "
              f"({sim.n_boundary} boundary nodes); memory {nb.peak:.0f} B/node (total {total / 1e9:.3g} GB)")
     ctx.note("MLUPS counts all n^3 nodes (solid ones return early)")
+    ctx.note(f"bound: {how} at {memcpy:.4g} GB/s (read + write); the gap to it splits into traffic "
+             f"({bpn_tot:.0f} B/node as implemented vs {floors['fused']} B fused, {floors['fused_float16']} B fused "
+             f"float16: rev_sim.lbm.codegen.traffic_floors) and efficiency (fraction_of_memcpy "
+             f"{gbs / memcpy:.2f} of the bytes moved)")

@@ -700,6 +700,26 @@ def bytes_per_node(phase: str, kernel: str = "reference", storage: str = "float3
     return sum(b for lst in traffic(phase, kernel, storage).values() for _, b, _ in lst)
 
 
+def traffic_floors(phase: str, storage: str = "float32") -> dict[str, int]:
+    """Bytes per node per step of the step as implemented (``aa``) and of leaner forms of the same scheme, so a
+    gap to the memory bound splits into *traffic* (bytes moved beyond a floor) and *efficiency* (GB/s reached).
+
+    ``implemented``: :func:`traffic` of the AA pair. ``fused``: phase streaming fused into the hydro kernel
+    (phi, p and phi u not stored: recomputed from the populations of the node and of its neighbours, whose
+    loads are served by cache), i.e. f and g each read and written once plus the solid flag. ``fused_float16``:
+    the same with 2-byte populations. ``populations_once``: every population read and written once at 2 bytes
+    with a 1-byte solid flag, the floor of any scheme that stores f and g."""
+    Qf = D3Q19.Q
+    Qg = LATTICES[phase].Q
+    b = STORAGE_BYTES[storage]
+    return {
+        "implemented": bytes_per_node(phase, "aa", storage),
+        "fused": 2 * b * (Qf + Qg) + 4,
+        "fused_float16": 2 * 2 * (Qf + Qg) + 4,
+        "populations_once": 2 * 2 * (Qf + Qg) + 1,
+    }
+
+
 _CACHE: dict[tuple, object] = {}
 
 
