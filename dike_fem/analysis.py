@@ -10,8 +10,18 @@
    hydraulic state (suction, S_r, chi, u_w at the quadrature points) and the free-water load of the outer level
    are updated, equilibrium is restored at F = 1 (elastoplastic, from the previous in-situ state), and the FoS is
    found by strength reduction from that state (:func:`dike_fem.stability.factor_of_safety`).
-5. Outputs in ``output.dir``: ``fields.xdmf`` (+ ``fields.bp``), ``fos_history.png``, ``suction_t*.png``,
+5. Dense FoS(t): after the requested times, up to ``refine`` extra global FoS evaluations (default
+   :data:`REFINE_DEFAULT`) at seepage step times inside the intervals next to the smallest FoS so far (the
+   interval towards the lower neighbour first; rain and water-level changes in it first). The hydraulic states
+   at the seepage steps are kept along the way (quadrature arrays, small), so the refinement needs no second
+   seepage run: each extra time starts from the in-situ state of the evaluated time before it.
+6. Outputs in ``output.dir``: ``fields.xdmf`` (+ ``fields.bp``; the requested times), ``fos_history.png``,
+   ``zones.png``, ``pore_pressure_t*.png`` and ``suction_t*.png`` (requested times, with the phreatic line),
    ``mechanism.png`` (at the smallest FoS), ``summary.json``, ``report.md``.
+
+Console: a progress bar over simulated hours (a terminal only) and one line per FoS time (``extra=CONSOLE``);
+the solver details (strength-reduction trials, seepage retries) are INFO/DEBUG records for ``-v`` and the log
+file.
 """
 
 from __future__ import annotations
@@ -27,8 +37,9 @@ from rev2dike.errors import InputError, InstabilityError
 
 from .geometry import BOUNDARIES, ZONES, build_dike, mesh_from_builder, read_msh
 from .spec import AnalysisSpec, load
+from .stability import REFINE_DEFAULT   # extra FoS times around the minimum (`dike analyze --refine N`)
 
-log = logging.getLogger("rev2dike.dike_fem.analysis")
+log = logging.getLogger(__name__)
 
 
 def load_surrogate(spec: AnalysisSpec):
@@ -163,21 +174,73 @@ def quadrature_values(fun, mech) -> np.ndarray:
     return vals
 
 
-def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None) -> dict:
-    """Run a full analysis; returns the summary dict (also written to ``summary.json``)."""
+def _events(scenario, t_end: float) -> list[float]:
+    """Times where the hydraulic loading changes character: scenario breakpoints (rain start and end, table
+    knots) and the extrema of the outer water level."""
+    ev = [b for b in scenario.breakpoints() if 0.0 < b < t_end]
+    if scenario.water_level is not None:
+        tt = np.linspace(0.0, t_end, 2001)
+        lv = np.array([float(scenario.water_level.level(x)) for x in tt])
+        d = np.diff(lv)
+        for i in range(1, d.size):
+            if d[i - 1] * d[i] < 0:
+                ev.append(float(tt[i]))
+    return sorted(set(ev))
+
+
+def _next_refinement(rows, candidates, events, min_gap: float, contrast: float = 0.0):
+    """The next extra FoS time (a seepage step time in ``candidates``), or (None, reason). Next to the smallest
+    FoS: the interval towards the lower neighbour first (the longer one on a tie), an event in it first, else
+    the candidate nearest to the interval's middle; at least ``min_gap`` from every evaluated time. An interval
+    whose far end is within ``contrast`` (the FoS tolerance) of the minimum is refined only at an event in it
+    (a flat FoS(t) there: no minimum to locate)."""
+    order = sorted(rows, key=lambda r: r["t"])
+    ts = [r["t"] for r in order]
+    if len(order) < 2:
+        return None, "a single stability time"
+    k = min(range(len(order)), key=lambda i: order[i]["fos"])
+    ivs = []
+    if k > 0:
+        ivs.append((order[k - 1]["fos"], -(ts[k] - ts[k - 1]), ts[k - 1], ts[k]))
+    if k < len(order) - 1:
+        ivs.append((order[k + 1]["fos"], -(ts[k + 1] - ts[k]), ts[k], ts[k + 1]))
+    fmin = order[k]["fos"]
+    for f_far, _, a, b in sorted(ivs):
+        inside = [c for c in candidates if a + min_gap <= c <= b - min_gap]
+        if not inside:
+            continue
+        ev = [e for e in events if a + min_gap <= e <= b - min_gap]
+        if not ev and f_far - fmin <= contrast:
+            continue
+        target = ev[0] if ev else 0.5 * (a + b)
+        return min(inside, key=lambda c: abs(c - target)), None
+    return None, "the minimum is resolved (to the seepage steps, or FoS(t) is flat within the tolerance around it)"
+
+
+def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, refine: int | None = None) -> dict:
+    """Run a full analysis; returns the summary dict (also written to ``summary.json``).
+
+    ``refine``: the most extra global FoS evaluations around the minimum after the requested times (default
+    :data:`REFINE_DEFAULT`; 0 = the requested times only)."""
+    from dataclasses import asdict
+
     from mpi4py import MPI
 
+    from rev2dike.progress import CONSOLE, progress
     from rev2dike.provenance import code_version
 
     from .constitutive import GAMMA_W
     from .mechanics import Mechanics
-    from .output import FieldWriter, cell_average, plot_cells, plot_fos_history, plot_mechanism, write_json, \
-        write_report
+    from .output import FieldWriter, Section, cell_average, corner_values, phreatic_elevation, phreatic_segments, \
+        plot_cells, plot_fos_history, plot_mechanism, plot_section_field, plot_zones, write_json, write_report
     from .seepage import Hydrostatic, RichardsSolver, SeepageBoundaries, SeepageOptions
     from .stability import factor_of_safety
 
     t_wall = time.perf_counter()
     comm = comm or MPI.COMM_WORLD
+    n_refine = REFINE_DEFAULT if refine is None else int(refine)
+    if n_refine < 0:
+        raise InputError("refine", n_refine, "a number of extra FoS times >= 0")
     spec = path_or_spec if isinstance(path_or_spec, AnalysisSpec) else load(path_or_spec)
     out = Path(out_dir) if out_dir is not None else spec.out_dir
     if comm.rank == 0:
@@ -225,45 +288,67 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None) -> 
                           scenario=scenario, initial=Hydrostatic(spec.water_table, h_min=-spec.s_max / GAMMA_W),
                           options=opts, extra_quadrature_degrees=(mech.quad_degree,))
 
-    def update_hydraulics(t):
+    direct_zones = [ZONES[z] for z, m in spec.materials.items() if m.strength == "direct"]
+    direct_q = np.isin(mech.zone_q, direct_zones) if direct_zones else None
+    own_q = mech.n_owned_cells * mech.nqp
+
+    def hydraulic_state() -> dict:
+        """The seepage state of the last accepted step at the mechanics' quadrature points (and the head at the
+        triangle corners, for the phreatic line)."""
         q = seep.quadrature_fields(mech.quad_degree)
-        h = quadrature_values(q["h"], mech)
-        s = quadrature_values(q["suction"], mech)
-        Sr = np.clip(quadrature_values(q["Sr"], mech), 0.0, 1.0)
-        chi = np.clip(quadrature_values(q["chi"], mech), 0.0, 1.0)
+        st = {"h": quadrature_values(q["h"], mech), "s": quadrature_values(q["suction"], mech),
+              "Sr": quadrature_values(q["Sr"], mech), "chi": quadrature_values(q["chi"], mech),
+              "head_corners": corner_values(seep.h, mech.n_cells)}
+        if direct_q is not None:
+            st["c_app"] = quadrature_values(q["c_app"], mech)
+        return st
+
+    def apply_hydraulics(st: dict, t: float):
+        s, Sr = st["s"], np.clip(st["Sr"], 0.0, 1.0)
+        chi = np.clip(st["chi"], 0.0, 1.0)
         c_app = None
         if direct_q is not None:
             # strength = "direct": the apparent cohesion of the surrogate's strength head replaces chi s tan phi'
             # (net stress where unsaturated; Terzaghi's effective stress where saturated)
-            c_app = np.where(direct_q, np.maximum(quadrature_values(q["c_app"], mech), 0.0), 0.0)
+            c_app = np.where(direct_q, np.maximum(st["c_app"], 0.0), 0.0)
             chi = np.where(direct_q & (s > 0), 0.0, chi)
         level = float(scenario.water_level.level(t)) if scenario.water_level is not None else None
-        mech.set_hydraulic(suction=s, chi=chi, Sr=Sr, pw=GAMMA_W * h, water_level=level, c_app=c_app)
+        mech.set_hydraulic(suction=s, chi=chi, Sr=Sr, pw=GAMMA_W * st["h"], water_level=level, c_app=c_app)
         return level
-
-    direct_zones = [ZONES[z] for z, m in spec.materials.items() if m.strength == "direct"]
-    direct_q = np.isin(mech.zone_q, direct_zones) if direct_zones else None
-    own_q = mech.n_owned_cells * mech.nqp
 
     # ---------------------------------------------------------------- slope sides (for stability.slopes)
     if spec.geometry is not None:
         g = spec.geometry
         x_mid = 0.5 * (g.x_crest_water + g.x_crest_land) if g.outline is None else 0.5 * (g.x_toe_water +
                                                                                            g.x_toe_land)
+        probes = [("water-side crest edge", g.x_crest_water), ("crest middle", x_mid),
+                  ("land-side crest edge", g.x_crest_land), ("land-side toe", g.x_toe_land)] \
+            if g.outline is None else [("water-side toe", g.x_toe_water), ("middle", x_mid),
+                                       ("land-side toe", g.x_toe_land)]
     else:   # a given mesh: the middle of the highest nodes (the crest)
         X = bundle.mesh.geometry.x
         top = X[:, 1] >= crest - 1e-6 * max(abs(crest), 1.0)
         lo_ = comm.allreduce(float(X[top, 0].min()) if top.any() else np.inf, op=MPI.MIN)
         hi_ = comm.allreduce(float(X[top, 0].max()) if top.any() else -np.inf, op=MPI.MAX)
         x_mid = 0.5 * (lo_ + hi_)
+        probes = [("water-side crest edge", lo_), ("crest middle", x_mid), ("land-side crest edge", hi_)]
     side_regions = {"water": lambda x, y: x <= x_mid, "land": lambda x, y: x >= x_mid}
 
     def side_of(mech_loc):
         x = mech_loc.get("x", float("nan"))
         return "water" if x <= x_mid else "land" if x > x_mid else "unknown"
 
+    section = Section(mech, x_mid) if spec.plots else None
+    mat_info = {z: asdict(m) for z, m in spec.materials.items() if ZONES[z] in zones_present}
+    figures = []
+    if spec.plots:
+        p = plot_zones(section, out / "zones.png", f"{spec.name}: zones (materials)", materials=mat_info)
+        if p is not None:
+            figures.append(str(p))
+
     # ---------------------------------------------------------------- in-situ state at t = 0
-    level0 = update_hydraulics(0.0)
+    states = {0.0: hydraulic_state()}            # hydraulic state per kept seepage time (for the refinement)
+    level0 = apply_hydraulics(states[0.0], 0.0)
     so = spec.stability
     n_steps = so.gravity_steps
     while True:   # gravity loading; more (smaller) load steps when Newton does not converge
@@ -276,21 +361,50 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None) -> 
         log.info("gravity loading with %d steps failed (%s); retrying with %d", n_steps, info.reason, 2 * n_steps)
         n_steps *= 2
     writer = FieldWriter(mech, out / "fields.xdmf") if spec.xdmf else None
-    rows, figures = [], []
-    levels_t, levels = [], []
+    rows = []
+    levels_t, levels = [0.0], [level0 if level0 is not None else np.nan]
+    t_end = float(scenario.t_end)
+    keep_dt = t_end / 400.0   # the kept hydraulic states: at most ~400, thinned below this spacing
+    event_t = _events(scenario, t_end)
+    bar = progress(total=round(t_end / 3600.0, 2), desc="seepage", unit="h",
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} h simulated "
+                              "[{elapsed}<{remaining}]{postfix}")
+    seep_wall = [0.0]
 
-    def record_level(solver, rec):
+    def on_step(solver, rec):
         levels_t.append(solver.t)
         levels.append(float(scenario.water_level.level(solver.t)) if scenario.water_level is not None else np.nan)
+        last = max(states)
+        if n_refine > 0 and (solver.t - last >= keep_dt or any(abs(solver.t - e) < 1e-6 for e in event_t)):
+            states[solver.t] = hydraulic_state()
+        bar.n = round(solver.t / 3600.0, 2)
+        bar.set_postfix_str(f"dt {rec.dt:.3g} s", refresh=False)
+        bar.refresh()
 
-    levels_t.append(0.0)
-    levels.append(level0 if level0 is not None else np.nan)
-    worst = None
-    for k, t in enumerate(spec.times):
-        if t > seep.t:
-            seep.advance(t, callback=record_level)
+    header_done = [False]
+
+    def console_line(row, n_trials, wall):
+        if comm.rank != 0:
+            return
+        if not header_done[0]:
+            log.info("%8s  %9s  %9s  %6s  %-14s  %s", "t (h)", "level (m)", "rain mm/h", "FoS", "  bracket",
+                     "".join(f"{'FoS ' + x:>10} " for x in spec.slopes) + "trials  wall", extra=CONSOLE)
+            header_done[0] = True
+        sides_txt = "".join(f"{row[f'fos_{x}']:10.3f} " if row.get(f"fos_{x}") is not None else f"{'-':>10} "
+                            for x in spec.slopes)
+        log.info("%8.2f  %9.2f  %9.2f  %6.3f  [%5.3f, %5.3f]  %s%6d  %4.0f s%s", row["t"] / 3600.0,
+                 row["water_level"], row["rain"] * 3.6e6, row["fos"], row["F_lo"], row["F_hi"], sides_txt,
+                 n_trials, wall, "  (added)" if row["refined"] else "", extra=CONSOLE)
+
+    worst = [None]
+    insitu_at, hyd_at = {}, {}   # per evaluated time: the state that stands at F = 1, and its hydraulic arrays
+
+    def evaluate(t: float, st: dict, refined: bool, k: int | None):
+        """Hydraulic state ``st`` at time t on the mechanics (now at the previous stable state), equilibrium at
+        F = 1, the FoS (and the one-slope FoS at the requested times); appends the row."""
+        tw = time.perf_counter()
         prev = _hydraulic_arrays(mech)
-        level = update_hydraulics(t)
+        level = apply_hydraulics(st, t)
         info = mech.solve(F=1.0)
         if not info.converged:
             # a large change of pore pressure since the last time: apply it in smaller increments (each one an
@@ -306,17 +420,19 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None) -> 
                 # them, with strengthened soil if it does not stand at F = 1 (then FoS < 1)
                 _apply_blend(mech, target, target, 1.0)   # (re-apply the exact new state)
                 if comm.rank == 0:
-                    log.warning("t = %g s: no equilibrium at F = 1 from the previous state under the new pore "
+                    log.warning("t = %.2f h: no equilibrium at F = 1 from the previous state under the new pore "
                                 "pressures (%s, increments down to 1/%d): FoS searched from a fresh gravity "
-                                "loading (strengthened if the dike does not stand)", t, info.reason, n_inc)
+                                "loading (strengthened if the dike does not stand)", t / 3600, info.reason, n_inc)
         stands = bool(info.converged)
-        insitu = mech.snapshot() if stands else None
-        res = factor_of_safety(mech, so, initial=insitu, label=f"t = {t:g} s")
+        insitu = insitu0 = mech.snapshot() if stands else None
+        res = factor_of_safety(mech, so, initial=insitu, label=f"t = {t / 3600:.2f} h")
         if insitu is None:
             insitu = mech.snapshot()   # the last stable state of the search (at F_lo)
+        insitu_at[t], hyd_at[t] = insitu, _hydraulic_arrays(mech)
         row = {"t": t, "water_level": level if level is not None else float("nan"), "fos": res.fos,
                "F_lo": res.F_lo, "F_hi": res.F_hi, "half_width": res.half_width, "n_trials": len(res.trials),
                "wall_s": res.wall_s, "u0_max": res.u0_max, "trials": res.trials, "equilibrium_from_previous": stands,
+               "refined": refined, "rain": float(scenario.rain.intensity(t)),
                "suction_max": comm.allreduce(float(mech.suction_q.max()) if mech.N else 0.0, op=MPI.MAX),
                "Sr_min": comm.allreduce(float(mech.Sr_q.min()) if mech.N else 1.0, op=MPI.MIN),
                "chi_mean_unsat": _mean_where(comm, mech.chi_q[:own_q], mech.suction_q[:own_q] > 0),
@@ -324,57 +440,122 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None) -> 
                "c_app_max": comm.allreduce(float(mech.c_app_q.max()) if mech.N else 0.0, op=MPI.MAX),
                "mechanism": dict(res.mechanism, side=side_of(res.mechanism))}
         rows.append(row)
-        if comm.rank == 0:
-            log.info("t = %g s: FoS = %.3f [%.3f, %.3f]", t, res.fos, res.F_lo, res.F_hi)
-        if writer is not None:
+        log.info("t = %.2f h: FoS = %.3f [%.3f, %.3f]%s", t / 3600, res.fos, res.F_lo, res.F_hi,
+                 " (added by the refinement)" if refined else "")
+        hc = section.gather(st["head_corners"]) if section is not None else None
+        if writer is not None and not refined:
             writer.write(t)   # the state at F_lo: plastic strains show the mechanism
-        if spec.plots:
+        if spec.plots and not refined:
+            tl = f"t = {t / 3600:.2f} h"
+            plot_section_field(section, section.gather(st["head_corners"] * GAMMA_W / 1e3),
+                               out / f"pore_pressure_t{k:03d}.png",
+                               f"pore pressure u_w at {tl} (kPa; < 0: suction), FoS = {res.fos:.3f}",
+                               "u_w (kPa)", head_corners=hc, level=level)
             p = plot_cells(mech, cell_average(mech, mech.suction_q) / 1e3, out / f"suction_t{k:03d}.png",
-                           f"suction at t = {t:g} s (kPa), FoS = {res.fos:.3f}", "suction (kPa)", cmap="YlOrBr",
-                           water_level=level)
+                           f"suction at {tl} (kPa), FoS = {res.fos:.3f}", "suction (kPa)", cmap="YlOrBr",
+                           water_level=level, section=section, head_corners=hc)
             if p is not None and k in (0, len(spec.times) - 1):
-                figures.append(str(p))
-        if worst is None or res.fos < worst[0]:
-            worst = (res.fos, k, t)
+                figures.append(str(out / f"pore_pressure_t{k:03d}.png"))
+        if worst[0] is None or res.fos < worst[0][0]:
+            worst[0] = (res.fos, t)
             if spec.plots:
-                p = plot_mechanism(mech, out / "mechanism.png",
-                                   f"failure mechanism at t = {t:g} s: plastic strain at F = {res.F_lo:.3f} "
-                                   f"(FoS {res.fos:.3f})")
-        for side in spec.slopes:
+                plot_mechanism(mech, out / "mechanism.png",
+                               f"failure mechanism at t = {t / 3600:.2f} h: plastic strain at F = {res.F_lo:.3f} "
+                               f"(last stable; FoS {res.fos:.3f})", section=section,
+                               eps_p_ref=insitu0["eps_p"] if insitu0 is not None else None,
+                               u_ref=insitu0["u"] if insitu0 is not None else None, head_corners=hc,
+                               water_level=level)
+        n_tr = len(res.trials)
+        for side in ([] if refined else spec.slopes):
             # the FoS of one slope: strength reduced on that side of the crest's middle only, the other side at
             # full strength (the classic water-side check for rapid drawdown when the land side governs)
             mech.restore(insitu)
-            rs = factor_of_safety(mech, so, initial=insitu, label=f"t = {t:g} s, {side} side",
+            rs = factor_of_safety(mech, so, initial=insitu, label=f"t = {t / 3600:.2f} h, {side} side",
                                   region=side_regions[side])
             row[f"fos_{side}"] = rs.fos
             row[f"F_lo_{side}"], row[f"F_hi_{side}"] = rs.F_lo, rs.F_hi
             row[f"mechanism_{side}"] = dict(rs.mechanism, side=side_of(rs.mechanism))
             row[f"trials_{side}"] = rs.trials
-            if comm.rank == 0:
-                log.info("t = %g s: %s-side FoS = %.3f [%.3f, %.3f]", t, side, rs.fos, rs.F_lo, rs.F_hi)
+            n_tr += len(rs.trials)
+            log.info("t = %.2f h: %s-side FoS = %.3f [%.3f, %.3f]", t / 3600, side, rs.fos, rs.F_lo, rs.F_hi)
         mech.restore(insitu)
+        console_line(row, n_tr, time.perf_counter() - tw)
+        return row
+
+    phreatic = []
+    with bar:
+        for k, t in enumerate(spec.times):
+            if t > seep.t:
+                t0 = time.perf_counter()
+                n0, c0 = len(seep.history), sum(r.cuts for r in seep.history)
+                seep.advance(t, callback=on_step)
+                seep_wall[0] += time.perf_counter() - t0
+                log.info("seepage to t = %.2f h: %d steps, %d time-step cuts, %.1f s", t / 3600,
+                         len(seep.history) - n0, sum(r.cuts for r in seep.history) - c0, time.perf_counter() - t0)
+            st = hydraulic_state()
+            states[seep.t] = st
+            row = evaluate(t, st, False, k)
+            hc_all = section.gather(st["head_corners"]) if section is not None else None   # (collective)
+            if hc_all is not None:
+                segs, sgn = phreatic_segments(section.tri, hc_all)
+                phreatic.append({"t": t, "level": row["water_level"],
+                                 "points": [{"label": lab, "x": float(x), "y": phreatic_elevation(segs, sgn, x)}
+                                            for lab, x in probes]})
+        bar.n = bar.total
+        bar.refresh()
+    # ---------------------------------------------------------------- dense FoS(t): refinement near the minimum
+    n_req = len(rows)
+    stopped = None
+    cand = sorted(states)
+    min_gap = max(t_end / 400.0, 1e-9)
+    for _ in range(n_refine):
+        t_new, stopped = _next_refinement(rows, cand, event_t, min_gap, contrast=so.tol)
+        t_new = comm.bcast(t_new, root=0)
+        if t_new is None:
+            break
+        before = max(x for x in insitu_at if x < t_new)
+        mech.restore(insitu_at[before])
+        h = hyd_at[before]
+        _apply_blend(mech, h, h, 1.0)
+        evaluate(t_new, states[t_new], True, None)
+    else:
+        stopped = f"the limit of {n_refine} extra times" if n_refine else None
     if writer is not None:
         writer.close()
+    rows.sort(key=lambda r: r["t"])
     if spec.plots and comm.rank == 0:
         if scenario.water_level is not None:
-            tt = np.linspace(0, scenario.t_end, 400)
+            tt = np.linspace(0, scenario.t_end, 800)
             lv = [float(scenario.water_level.level(x)) for x in tt]
         else:
             tt, lv = np.array(levels_t), levels
-        figures.insert(0, str(plot_fos_history([r["t"] for r in rows], [r["fos"] for r in rows],
-                                               [r["F_lo"] for r in rows], [r["F_hi"] for r in rows], tt, lv,
-                                               out / "fos_history.png", crest=crest,
-                                               title=f"{spec.name}: FoS along the hydraulic scenario",
-                                               sides={x: [r[f"fos_{x}"] for r in rows] for x in spec.slopes})))
+        rt = np.unique(np.concatenate([np.linspace(0, t_end, 800), scenario.rain.breakpoints()]))
+        rn = [scenario.rain.intensity(x) for x in rt]
+        figures.insert(0, str(plot_fos_history(rows, out / "fos_history.png", tt, lv, rain_t=rt, rain=rn,
+                                               crest=crest, title=f"{spec.name}: FoS along the hydraulic scenario",
+                                               sides=spec.slopes)))
         figures.insert(1, str(out / "mechanism.png"))
     mn = min(rows, key=lambda r: r["fos"])
+    ss = seep.summary()
+    dts = [r.dt for r in seep.history]
+    ss.update(dt_cuts=int(sum(r.cuts for r in seep.history)),
+              newton_fallbacks=sum(1 for f in seep.failures if f.get("linearization") == "newton"),
+              dt_min_used=min(dts) if dts else None, dt_max_used=max(dts) if dts else None,
+              wall_s=seep_wall[0])
     summary = {"name": spec.name, "code_version": code_version(), "ranks": comm.size,
                "n_cells": bundle.num_cells_global, "degree": mech.degree, "quad_degree": mech.quad_degree,
-               "crest": crest, "hydraulics": f"Richards (seepage.py), {len(seep.history)} steps, mass balance error "
-               f"{seep.mass_balance_error():.2e}",
+               "crest": crest, "hydraulics": f"Richards (seepage.py), {len(seep.history)} steps "
+               f"({ss['dt_cuts']} time-step cuts), mass balance error {seep.mass_balance_error():.2e}",
                "fos_tol": so.tol, "solver_rtol": so.rtol, "jump": so.jump, "max_it": so.max_it,
-               "fos": rows, "fos_min": {k: mn[k] for k in ("t", "fos", "water_level", "F_lo", "F_hi")},
-               "seepage": seep.summary(), "input": spec.source, "wall_s": time.perf_counter() - t_wall,
+               "slopes": list(spec.slopes), "times_requested": list(spec.times),
+               "refine": {"max": n_refine, "requested": n_req, "added": len(rows) - n_req, "stopped": stopped},
+               "fos": rows, "fos_min": {k: mn[k] for k in ("t", "fos", "water_level", "F_lo", "F_hi", "rain",
+                                                           "refined")},
+               "phreatic": phreatic, "seepage": ss, "input": spec.source, "wall_s": time.perf_counter() - t_wall,
+               "geometry": asdict(spec.geometry) if spec.geometry is not None else None,
+               "mesh_file": str(spec.mesh_file) if spec.mesh_file is not None else None,
+               "materials": mat_info, "scenario": spec.scenario,
+               "initial": {"water_table": spec.water_table, "s_max": spec.s_max}, "seepage_options": sopt,
                "constitutive": {z: {"retention": m.retention, "chi": m.chi, "strength": m.strength}
                                 for z, m in spec.materials.items() if ZONES[z] in zones_present}}
     if model is not None:

@@ -14,12 +14,23 @@ def register(p) -> None:
     a.add_argument("file", help="dike analysis file (TOML), e.g. examples/dike-demo.toml")
     a.add_argument("--out", metavar="DIR", default=None, help="output folder (default: output.dir of the file)")
     a.add_argument("--check", action="store_true", help="only validate the file (no compute)")
+    a.add_argument("--json", action="store_true",
+                   help="print the FoS over time as JSON on stdout (instead of the closing summary lines)")
+    a.add_argument("--refine", type=int, metavar="N", default=None,
+                   help="at most N extra FoS times around the minimum after the requested ones (default "
+                        f"{_refine_default()}; 0: the requested times only)")
     a.set_defaults(func=_analyze)
     m = sub.add_parser("mesh", help="build the gmsh mesh of a dike file (or the demo) and write .msh",
                        description="Build the parametric cross-section of a dike analysis file and write it.")
     m.add_argument("file", help="dike analysis file (TOML)")
     m.add_argument("-o", "--output", default="meshes/dike-demo.msh", help="the .msh file to write")
     m.set_defaults(func=_mesh)
+
+
+def _refine_default() -> int:
+    from .stability import REFINE_DEFAULT   # (light: the parser must not import dolfinx)
+
+    return REFINE_DEFAULT
 
 
 def _analyze(args) -> int:
@@ -31,17 +42,43 @@ def _analyze(args) -> int:
     if args.check:
         print(f"{args.file}: valid ({len(spec.materials)} materials, {len(spec.times)} stability times)")
         return 0
+    from pathlib import Path
+
     from mpi4py import MPI
+
+    from rev2dike.progress import log_file
 
     from .analysis import run_analysis
 
-    summary = run_analysis(spec, out_dir=args.out)
+    out = Path(args.out) if args.out else spec.out_dir
     if MPI.COMM_WORLD.rank == 0:
-        out = args.out or spec.out_dir
-        rows = [{k: r[k] for k in ("t", "water_level", "fos", "F_lo", "F_hi")} for r in summary["fos"]]
-        print(json.dumps({"name": summary["name"], "fos_min": summary["fos_min"], "fos": rows,
-                          "out": str(out), "wall_s": round(summary["wall_s"], 1)}, indent=1))
+        out.mkdir(parents=True, exist_ok=True)
+    with log_file(out / "log.txt"):
+        summary = run_analysis(spec, out_dir=out, refine=args.refine)
+    if MPI.COMM_WORLD.rank == 0:
+        if args.json:
+            rows = [{k: _round(r.get(k)) for k in ("t", "water_level", "rain", "fos", "F_lo", "F_hi", "refined")}
+                    | {f"fos_{x}": _round(r.get(f"fos_{x}")) for x in summary.get("slopes", [])}
+                    for r in summary["fos"]]
+            print(json.dumps({"name": summary["name"], "fos_min": {k: _round(v) for k, v in summary["fos_min"].items()},
+                              "fos": rows, "out": str(out), "wall_s": round(summary["wall_s"], 1)}, indent=1))
+        else:
+            m = summary["fos_min"]
+            sp = summary["seepage"]
+            print(f"minimum FoS {m['fos']:.3f} [{m['F_lo']:.3f}, {m['F_hi']:.3f}] at t = {m['t'] / 3600:.2f} h "
+                  f"(water level {m['water_level']:.2f} m{'; a time added by the refinement' if m.get('refined') else ''})"
+                  f"; seepage {sp['steps']} steps, {sp['dt_cuts']} time-step cuts; {summary['wall_s']:.0f} s")
+            print(f"wrote {out}/: report.md, summary.json, log.txt, *.png, fields.xdmf")
     return 0
+
+
+def _round(v, digits: int = 6):
+    """Floats to 6 significant digits for the JSON on stdout (summary.json keeps full precision)."""
+    if isinstance(v, float):
+        import math
+
+        return float(f"{v:.{digits}g}") if math.isfinite(v) else None
+    return v
 
 
 def _mesh(args) -> int:

@@ -68,7 +68,7 @@ from dike_fem.constitutive import GAMMA_W, HydraulicMaterial, PointHydraulics, s
 from dike_fem.scenarios import HydraulicScenario
 from rev2dike.errors import InputError, InstabilityError, require
 
-log = logging.getLogger("rev2dike.seepage")
+log = logging.getLogger(__name__)
 
 # boundary groups of a dof (precedence: lower number wins)
 FIXED, OUTER, LAND, SEEPAGE, RAIN, FLUX, NONE = range(7)
@@ -1017,14 +1017,14 @@ class RichardsSolver:
                                           "linearization": "newton" if self.newton_c.value else "picard"})
                     if newton and opt.picard_fallback and not picard_tried:
                         picard_tried = True
-                        log.info("step %d at t = %.6g s, dt = %.3g s: Newton failed (%s); retrying with Picard",
-                                 self.step_no + 1, self.t, dt, e.reason)
+                        log.debug("step %d at t = %.6g s, dt = %.3g s: Newton did not converge (%s); trying "
+                                  "Picard", self.step_no + 1, self.t, dt, e.reason)
                         continue
                     picard_tried = False
                     cuts += 1
                     new_dt = dt * opt.cut
-                    log.info("step %d at t = %.6g s, dt = %.3g s failed (%s); retrying with dt = %.3g s",
-                             self.step_no + 1, self.t, dt, e.reason, new_dt)
+                    log.debug("step %d at t = %.6g s, dt = %.3g s not converged (%s); time step cut to %.3g s",
+                              self.step_no + 1, self.t, dt, e.reason, new_dt)
                     if new_dt < opt.dt_min:
                         raise InstabilityError("Richards Newton iteration", self._where(e.where_dof), self.step_no + 1,
                                                f"t = {self.t:.6g} s: {e.reason}; dt cut {cuts - 1} times to "

@@ -29,7 +29,9 @@ from dataclasses import asdict, dataclass, field
 
 from rev2dike.errors import InstabilityError, require
 
-log = logging.getLogger("rev2dike.dike_fem.stability")
+log = logging.getLogger(__name__)
+
+REFINE_DEFAULT = 4   # extra FoS times around the minimum in `dike analyze` (dike_fem.analysis.run_analysis(refine=))
 
 
 @dataclass

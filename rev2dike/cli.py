@@ -131,9 +131,11 @@ def build_parser() -> Parser:
                    help="Warp device of every command: auto (the default: cuda:0 when Warp sees a GPU, else cpu), "
                         "cpu, cuda, cuda:N; a command's own --device wins over it; when neither is given, env "
                         "REV2DIKE_DEVICE, else auto")
-    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
-    p.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
-    p.add_argument("--log-file", metavar="FILE", help="also write the log to FILE")
+    p.add_argument("-v", "--verbose", action="count", default=0,
+                   help="the full log on the console, time-stamped (-vv: debug too); default: progress bars, "
+                        "one line per result, warnings")
+    p.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors (no result lines)")
+    p.add_argument("--log-file", metavar="FILE", help="also write the full log (debug level) to FILE")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name, target, helptext in STAGE_CLIS:
         sp = sub.add_parser(name, help=helptext, description=helptext)
@@ -148,12 +150,11 @@ def build_parser() -> Parser:
 
 
 def _setup_logging(args) -> None:
-    level = logging.WARNING if args.quiet else (logging.INFO if args.verbose < 2 else logging.DEBUG)
-    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
-    if args.log_file:
-        handlers.append(logging.FileHandler(args.log_file))
-    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-                        datefmt="%H:%M:%S", handlers=handlers, force=True)
+    """The package loggers (rev2dike, rev_sim, surrogate, dike_fem; not the root logger) on the console at the
+    chosen verbosity, the full log into ``--log-file``; MPI ranks > 0 quiet (:func:`rev2dike.progress.setup_logging`)."""
+    from rev2dike.progress import setup_logging
+
+    setup_logging(verbose=args.verbose, quiet=args.quiet, log_file=args.log_file)
 
 
 def _run_cases(args, kind: str, argv: list[str]) -> int:
