@@ -36,10 +36,11 @@ def _refine_default() -> int:
 def _analyze(args) -> int:
     import json
 
-    from .spec import load
+    from .spec import check_model_file, load
 
     spec = load(args.file)
     if args.check:
+        check_model_file(spec)   # the model file a material uses: a real model that belongs to its card
         print(f"{args.file}: valid ({len(spec.materials)} materials, {len(spec.times)} stability times)")
         return 0
     from pathlib import Path

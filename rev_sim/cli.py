@@ -262,6 +262,7 @@ def _generate_checks(args, C):
     """Everything that can be refused before any compute: the campaign, every case, the output path."""
     from rev2dike.errors import require
 
+    C.check_mlups(args.mlups)   # before the campaign is expanded (0 was a ZeroDivisionError)
     camp = C.load_campaign(args.campaign)
     cases = C.expand(camp)
     if not args.dry_run:
