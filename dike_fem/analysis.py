@@ -388,7 +388,7 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
             return
         if not header_done[0]:
             log.info("%8s  %9s  %9s  %6s  %-14s  %s", "t (h)", "level (m)", "rain mm/h", "FoS", "  bracket",
-                     "".join(f"{'FoS ' + x:>10} " for x in spec.slopes) + "trials  wall", extra=CONSOLE)
+                     "".join(f"{'FoS ' + x:>10} " for x in spec.slopes) + f"{'trials':>6}  {'wall':>6}", extra=CONSOLE)
             header_done[0] = True
         sides_txt = "".join(f"{row[f'fos_{x}']:10.3f} " if row.get(f"fos_{x}") is not None else f"{'-':>10} "
                             for x in spec.slopes)
