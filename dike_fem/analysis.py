@@ -11,8 +11,8 @@
    are updated, equilibrium is restored at F = 1 (elastoplastic, from the previous in-situ state), and the FoS is
    found by strength reduction from that state (:func:`dike_fem.stability.factor_of_safety`).
 5. Dense FoS(t): after the requested times, up to ``refine`` extra global FoS evaluations (default
-   :data:`REFINE_DEFAULT`) at seepage step times inside the intervals next to the smallest FoS so far (the
-   interval towards the lower neighbour first; rain and water-level changes in it first). The hydraulic states
+   :data:`REFINE_DEFAULT`) at seepage step times inside the intervals next to the smallest FoS so far (one with
+   a rain or water-level change inside first, then the longer one; :func:`_next_refinement`). The hydraulic states
    at the seepage steps are kept along the way (quadrature arrays, small), so the refinement needs no second
    seepage run: each extra time starts from the in-situ state of the evaluated time before it.
 6. Outputs in ``output.dir``: ``fields.xdmf`` (+ ``fields.bp``; the requested times), ``fos_history.png``,
@@ -189,28 +189,33 @@ def _events(scenario, t_end: float) -> list[float]:
 
 
 def _next_refinement(rows, candidates, events, min_gap: float, contrast: float = 0.0):
-    """The next extra FoS time (a seepage step time in ``candidates``), or (None, reason). Next to the smallest
-    FoS: the interval towards the lower neighbour first (the longer one on a tie), an event in it first, else
-    the candidate nearest to the interval's middle; at least ``min_gap`` from every evaluated time. An interval
-    whose far end is within ``contrast`` (the FoS tolerance) of the minimum is refined only at an event in it
-    (a flat FoS(t) there: no minimum to locate)."""
+    """The next extra FoS time (a seepage step time in ``candidates``), or (None, reason).
+
+    The two intervals next to the smallest FoS so far: one with a rain or water-level change (``events``) inside
+    it (away from its ends by a tenth of its length) first, then the longer one (both sides get halved in turn,
+    so the minimum ends up bracketed), the one towards the lower neighbour on a tie; the time is the event, else the
+    interval's middle, snapped to the nearest candidate at least ``min_gap`` from the interval's ends. An interval
+    whose far end is within ``contrast`` (the FoS tolerance) of the minimum is refined only at an event (a flat
+    FoS(t) there: no minimum to locate)."""
     order = sorted(rows, key=lambda r: r["t"])
     ts = [r["t"] for r in order]
     if len(order) < 2:
         return None, "a single stability time"
     k = min(range(len(order)), key=lambda i: order[i]["fos"])
-    ivs = []
-    if k > 0:
-        ivs.append((order[k - 1]["fos"], -(ts[k] - ts[k - 1]), ts[k - 1], ts[k]))
-    if k < len(order) - 1:
-        ivs.append((order[k + 1]["fos"], -(ts[k + 1] - ts[k]), ts[k], ts[k + 1]))
     fmin = order[k]["fos"]
-    for f_far, _, a, b in sorted(ivs):
-        inside = [c for c in candidates if a + min_gap <= c <= b - min_gap]
-        if not inside:
+    ivs = []
+    for a, b, f_far in ((k - 1, k, None), (k, k + 1, None)):
+        if a < 0 or b >= len(order):
             continue
-        ev = [e for e in events if a + min_gap <= e <= b - min_gap]
-        if not ev and f_far - fmin <= contrast:
+        ta, tb = ts[a], ts[b]
+        f_far = order[a if a != k else b]["fos"]
+        L = tb - ta
+        ev = [e for e in events if ta + 0.1 * L <= e <= tb - 0.1 * L]
+        ev.sort(key=lambda e: abs(e - ts[k]))          # the event nearest to the minimum first
+        ivs.append((0 if ev else 1, -L, f_far, ta, tb, ev))
+    for _, _, f_far, a, b, ev in sorted(ivs, key=lambda v: v[:3]):
+        inside = [c for c in candidates if a + min_gap <= c <= b - min_gap]
+        if not inside or (not ev and f_far - fmin <= contrast):
             continue
         target = ev[0] if ev else 0.5 * (a + b)
         return min(inside, key=lambda c: abs(c - target)), None

@@ -119,8 +119,8 @@ def test_mpi_ranks_above_zero_are_quiet(capsys, restore_logging, monkeypatch, tm
     from rev2dike.progress import log_file, mpi_rank, setup_logging
 
     monkeypatch.setenv("OMPI_COMM_WORLD_RANK", "1")
-    if "mpi4py.MPI" in sys.modules:   # an initialised MPI knows better than the environment
-        pytest.skip("mpi4py already imported in this process")
+    # (an imported mpi4py knows better than the environment: hide it, this process is rank 0 of 1)
+    monkeypatch.delitem(sys.modules, "mpi4py.MPI", raising=False)
     assert mpi_rank() == 1
     setup_logging(verbose=2)
     with log_file(tmp_path / "log.txt"):
@@ -138,7 +138,10 @@ def test_refinement_goes_towards_the_lower_neighbour_and_events_first():
     rows = [{"t": 0.0, "fos": 2.0}, {"t": 10.0, "fos": 1.5}, {"t": 20.0, "fos": 1.2}, {"t": 30.0, "fos": 1.9}]
     cand = [float(x) for x in range(31)]
     t, why = _next_refinement(rows, cand, events=[], min_gap=1.0)
-    assert t == 15.0 and why is None          # between the minimum (20) and its lower neighbour (10)
+    assert t == 15.0 and why is None          # equal intervals: towards the lower neighbour (10)
+    longer = rows[:3] + [{"t": 24.0, "fos": 1.3}]
+    assert _next_refinement(longer, cand, [], 1.0)[0] == 15.0   # the longer interval first (both get halved)
+    assert _next_refinement(rows, cand, [19.5], 1.0)[0] == 15.0  # an event next to an end does not count
     t, _ = _next_refinement(rows, cand, events=[12.0], min_gap=1.0)
     assert t == 12.0                          # an event in the interval first
     t, why = _next_refinement(rows + [{"t": 19.0, "fos": 1.3}, {"t": 21.0, "fos": 1.3}], cand, [], min_gap=1.5)
