@@ -130,7 +130,13 @@ class Surrogate:
     def refresh(self) -> "Surrogate":
         """Rebuild the stacked member weights used by the batched evaluator (after changing the weights in place)."""
         self._stack = M.Stacked(self.members)
+        self._fused = M.Fused(self._stack)
+        self._soil_cache = {}
         return self
+
+    #: the fused fast path (:class:`surrogate.model.Fused`) for retention, inverse and heads; False: the reference
+    #: batched path (the readable closed-form functions of surrogate.model), kept for tests and comparisons
+    fast: bool = True
 
     # ------------------------------------------------------------------ soil, conversions
     def set_soil(self, D50: float, gamma: float = 0.072, porosity: float | None = None,
@@ -252,6 +258,9 @@ class Surrogate:
         """(S_r mean, dS_r/dx, member std) at dimensionless suction x on each point's branch (closed-form
         derivative, all members in one batched pass)."""
         x = self._check_points(x, state, "x")
+        if self.fast:
+            o = self._fast_curves(x, state, porosity, grad=grad, members=True)
+            return _np(o["S"]), None if not grad else _np(o["dSdx"]), _np(o["Sm"].std(1, unbiased=False))
         with torch.no_grad():
             c = self._cond(state, porosity)
             xt = self._t(x)
@@ -268,6 +277,97 @@ class Surrogate:
             return (_np(Sm), None if dS is None else _np(dS),
                     _np(S.std(0, unbiased=False)))
 
+    # ------------------------------------------------------------------ fused fast path
+    def _soil_rows(self, state: SurrogateState, porosity=None):
+        """(Q, idx): the fused constants (:meth:`surrogate.model.Fused.soil_params`) of the distinct soils of the
+        points and each point's soil row (idx None: one soil for all points, the usual case of a dike material)."""
+        por = state.porosity if porosity is None else np.broadcast_to(np.asarray(porosity, np.float64),
+                                                                       state.porosity.shape)
+        if porosity is not None:
+            self._check_soil(np.asarray(por), state.theta_drying, state.theta_wetting)
+        thd, thw = state.theta_drying, state.theta_wetting
+        n = len(state)
+        idx = None
+        if n == 0 or (np.all(por == por[0]) and np.all(thd == thd[0]) and np.all(thw == thw[0])):
+            rows = np.array([[por[0], thd[0], thw[0]]] if n else [[0.5, 0.0, 0.0]], np.float64)
+        else:
+            rows, inv = np.unique(np.stack([por, thd, thw], axis=1), axis=0, return_inverse=True)
+            idx = torch.as_tensor(inv.reshape(-1), device=self.device)
+        key = rows.tobytes()
+        Q = self._soil_cache.get(key)
+        if Q is None:
+            with torch.no_grad():
+                c = M.conditioning(self._t(rows[:, 0]), self._t(rows[:, 1]), self._t(rows[:, 2]), self._norm_t)
+                Q = self._fused.soil_params(c)
+            if len(rows) <= 64:
+                if len(self._soil_cache) > 256:
+                    self._soil_cache.clear()
+                self._soil_cache[key] = Q
+        return Q, idx
+
+    def _check_state_device(self, state: SurrogateState):
+        dev = state.members[0]["l_rev"].device
+        require(dev == self.device or (dev.type == self.device.type and self.device.index is None), "state",
+                f"a state on {dev}", f"a state on the model's device {self.device} (make it with initial_state)")
+
+    def _fast_chunks(self, state: SurrogateState, porosity=None):
+        """(i, j, soil constants, state constants) of every chunk of points."""
+        self._check_state_device(state)
+        Q, idx = self._soil_rows(state, porosity)
+        for i, j in _chunks(len(state), self.device):
+            q = M.Fused.gather(Q, idx, i, j)
+            yield i, j, q, self._fused.prepare(q, M.points_first(state.members, i, j), sync=self.device.type != "meta")
+
+    def _fast_curves(self, x, state: SurrogateState, porosity=None, grad: bool = True, members: bool = False):
+        """Fused S_r (mean; ``members``: per member, (N, M)) and dS_r/dx at dimensionless suction x."""
+        with torch.no_grad():
+            xt = self._t(x)
+            l = M.ell(xt)
+            parts = [self._fused.curves(l[i:j], q, pre, grad=grad, members=members)
+                     for i, j, q, pre in self._fast_chunks(state, porosity)]
+            out = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+            if grad:
+                out["dSdx"] = out.pop("dS") * M.dl_dx(xt)
+            return out
+
+    def _fast_evaluate(self, Sr, state: SurrogateState, porosity=None, heads: bool = True) -> dict:
+        """Inverse map (safeguarded Newton on the ensemble-mean curve) and, with ``heads``, p*, chi and their
+        d/dS_r, chunk by chunk (the member curves at the solution feed the head without a second pass)."""
+        Sr = self._check_Sr(Sr, state)
+        with torch.no_grad():
+            S_t = self._t(Sr)
+            d_t = torch.as_tensor(state.direction, device=self.device)
+            early = self.device.type != "meta"
+            keys = ("l", "dSdl", "Sm") + (("p", "chi", "dp", "dchi") if heads else ())
+            acc = {k: [] for k in keys}
+            for i, j, q, pre in self._fast_chunks(state, porosity):
+                St = S_t[i:j]
+                l = self._fused.invert(St, q, pre, early_exit=early)
+                c = self._fused.curves(l, q, pre, members=True, mains=heads)
+                acc["l"].append(l); acc["dSdl"].append(c["dS"]); acc["Sm"].append(c["Sm"])
+                if heads:
+                    dldS = torch.where(M.at_bracket(l), 0.0, 1.0 / torch.clamp(c["dS"], max=-1e-300))
+                    for k, v in zip(("p", "chi", "dp", "dchi"),
+                                    self._fused.heads_jvp(q, St, d_t[i:j], l, dldS, c)):
+                        acc[k].append(v)
+            out = {k: torch.cat(v, 1 if k in ("p", "chi", "dp", "dchi") else 0) for k, v in acc.items()}
+            l = out["l"]
+            out["dldS"] = torch.where(M.at_bracket(l), 0.0, 1.0 / torch.clamp(out["dSdl"], max=-1e-300))
+            dxdl = M.X_REF * torch.cosh(l)
+            out.update(S=S_t, x=M.x_of(l), dxdS=dxdl * out["dldS"],
+                       x_std=out["Sm"].std(1, unbiased=False) * torch.abs(out["dldS"]) * dxdl)
+            return out
+
+    def _fast_heads(self, inv: dict, state: SurrogateState, porosity=None) -> dict:
+        """p*, chi (members, N) and d/dS_r at the inverse ``inv`` (:meth:`_inverse`)."""
+        with torch.no_grad():
+            d_t = torch.as_tensor(state.direction, device=self.device)
+            acc = []
+            for i, j, q, pre in self._fast_chunks(state, porosity):
+                c = self._fused.curves(inv["l"][i:j], q, pre, grad=False, mains=True)
+                acc.append(self._fused.heads_jvp(q, inv["S"][i:j], d_t[i:j], inv["l"][i:j], inv["dldS"][i:j], c))
+            return dict(zip(("p", "chi", "dp", "dchi"), _cat(acc)))
+
     def _l_of_S(self, S_t, c, state, members=None, Ps=None, st=None):
         """l of the ensemble-mean curve (members=None) or of each member (members=True: shape (M, N)) at S_t."""
         Ps = self._params(c) if Ps is None else Ps
@@ -282,6 +382,8 @@ class Surrogate:
     def _inverse(self, Sr, state: SurrogateState, porosity=None) -> dict:
         """l of the ensemble-mean curve at S_r, dl/dS_r (0 where clipped to the bracket), x and its spread
         (delta method: member spread of S_r at that suction over the mean capacity)."""
+        if self.fast:
+            return self._fast_evaluate(Sr, state, porosity, heads=False)
         Sr = self._check_Sr(Sr, state)
         with torch.no_grad():
             c = self._cond(state, porosity)
@@ -310,16 +412,28 @@ class Surrogate:
     def _heads(self, Sr, state, porosity=None, inv: dict | None = None):
         """p*, chi means, their total derivatives d/dS_r (through the suction on the point's curve), member stds.
         The derivative is the forward-mode (closed-form) directional derivative along (dS, dl) = (1, dl/dS_r)."""
+        if self.fast:
+            if inv is not None and "p" in inv:
+                h = inv
+            elif inv is not None:
+                h = self._fast_heads(inv, state, porosity)
+            else:
+                h = self._fast_evaluate(Sr, state, porosity)
+            return self._head_stats(h["p"], h["chi"], h["dp"], h["dchi"])
         inv = self._inverse(Sr, state, porosity) if inv is None else inv
         S_t, c, Ps, l, dldS = inv["S"], inv["c"], inv["P"], inv["l"], inv["dldS"]
         with torch.no_grad():
             d_t = torch.as_tensor(state.direction, device=self.device)
             P_, C_, dP, dC = _cat([self._stack.heads_jvp(c[i:j], S_t[i:j], d_t[i:j], l[i:j], dldS[i:j], _sl(Ps, i, j))
                                    for i, j in _chunks(len(state), self.device)])
-            out = {"p_star": P_.mean(0), "chi": C_.mean(0), "dp_star_dSr": dP.mean(0),
-                   "dchi_dSr": dC.mean(0), "p_star_std": P_.std(0, unbiased=False),
-                   "chi_std": C_.std(0, unbiased=False)}
-            return {k: _np(v) for k, v in out.items()}
+            return self._head_stats(P_, C_, dP, dC)
+
+    @staticmethod
+    def _head_stats(P_, C_, dP, dC) -> dict:
+        out = {"p_star": P_.mean(0), "chi": C_.mean(0), "dp_star_dSr": dP.mean(0),
+               "dchi_dSr": dC.mean(0), "p_star_std": P_.std(0, unbiased=False),
+               "chi_std": C_.std(0, unbiased=False)}
+        return {k: _np(v) for k, v in out.items()}
 
     def p_cap_star(self, Sr, state, porosity=None):
         h = self._heads(Sr, state, porosity)
@@ -329,16 +443,23 @@ class Surrogate:
     def Sr(self, s, state: SurrogateState, porosity=None) -> np.ndarray:
         """Degree of saturation at suction s [Pa] on each point's current branch."""
         s = self._check_points(s, state, "s")
+        if self.fast:
+            return _np(self._fast_curves(s * self.x_scale, state, porosity, grad=False)["S"])
         return self.Sr_star(s * self.x_scale, state, porosity, grad=False)[0]
 
     def dSr_ds(self, s, state: SurrogateState, porosity=None) -> np.ndarray:
         """Exact dS_r/ds [1/Pa] (closed-form derivative of the curve; < 0)."""
         s = self._check_points(s, state, "s")
+        if self.fast:
+            return _np(self._fast_curves(s * self.x_scale, state, porosity)["dSdx"]) * self.x_scale
         return self.Sr_star(s * self.x_scale, state, porosity)[1] * self.x_scale
 
     def Sr_and_dSr_ds(self, s, state: SurrogateState, porosity=None) -> tuple[np.ndarray, np.ndarray]:
         """(:meth:`Sr`, :meth:`dSr_ds`) from one pass (what the seepage solver calls at quadrature points)."""
         s = self._check_points(s, state, "s")
+        if self.fast:
+            o = self._fast_curves(s * self.x_scale, state, porosity)
+            return _np(o["S"]), _np(o["dSdx"]) * self.x_scale
         S, dS, _ = self.Sr_star(s * self.x_scale, state, porosity)
         return S, dS * self.x_scale
 
@@ -361,7 +482,7 @@ class Surrogate:
         """Everything at S_r in SI: suction, p_cap, chi, their dS_r-derivatives, ensemble stds and the OOD flag."""
         require(state is not None, "state", None, "a SurrogateState (initial_state(...))")
         k = self.x_scale
-        inv = self._inverse(Sr, state, porosity)
+        inv = self._fast_evaluate(Sr, state, porosity) if self.fast else self._inverse(Sr, state, porosity)
         x, dx, xsd = (_np(inv[k]) for k in ("x", "dxdS", "x_std"))
         h = self._heads(Sr, state, porosity, inv)
         return {"suction": x / k, "dsuction_dSr": dx / k, "suction_std": xsd / k,

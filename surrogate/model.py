@@ -235,7 +235,7 @@ def at_bracket(l: torch.Tensor) -> torch.Tensor:
     return (l <= L_LO + 1e-6) | (l >= L_HI - 1e-6)
 
 
-def invert(S_target: torch.Tensor, sat_fn, lo: float = L_LO, hi: float = L_HI, iters: int = 32):
+def invert(S_target: torch.Tensor, sat_fn, lo: float = L_LO, hi: float = L_HI, iters: int = 56):
     """Batched bisection for l with sat_fn(l) = S_target (sat_fn decreasing in l), no autograd; the result is
     clipped to [lo, hi] where S_target is outside the curve's range."""
     with torch.no_grad():
@@ -420,3 +420,273 @@ def total_d(l: torch.Tensor, P: dict, st: dict, co: dict | None = None):
     """S_r of each point's scanning curve and its exact dS_r/dl (closed form, no autograd)."""
     E, dE = families_d(l, P, st, co)
     return total(E, P), dtotal(dE, P)
+
+
+# ---------------------------------------------------------------------- fused fast path (evaluation only, CPU first)
+# The same curves as :func:`families_d` / :func:`total_d` / :meth:`Stacked.heads_jvp`, rearranged for speed:
+# * the retention MLP runs once per distinct soil (conditioning row), not once per point (a dike material is one
+#   soil: one row for all its quadrature points);
+# * points lead and the (member, family) pairs are the trailing axes, (C, M, K), so the ensemble mean and the
+#   family sum are one weighted sum over M K columns with the weights (1 - S_res) w (1 - rho) / M and
+#   (1 - S_res) w rho / M folded in;
+# * the scanning coefficients (which depend on the state only) are computed once per chunk and state, and the
+#   clamps of :func:`families_d` collapse to one clamp each (E_w <= E_d holds because delta >= 0), with the
+#   derivative of the active piece;
+# * the inverse map is a bracketed, safeguarded Newton iteration on the ensemble-mean curve (bisection fallback),
+#   converging to round-off in ~5-8 passes instead of 34;
+# * the p*/chi head evaluates value and tangent (forward-mode derivative) of all members with one batched matmul per
+#   layer, the soil's share of the first layer precomputed per soil.
+# tests/test_surrogate_fused.py checks it against the reference functions above (values and derivatives).
+
+_INF = float("inf")
+
+
+class Fused:
+    """Evaluation kernels over a :class:`Stacked` ensemble (rebuild with the stack)."""
+
+    def __init__(self, stacked: Stacked):
+        self.stack = stacked
+        self.M, self.K = stacked.M, stacked.K
+        (W1, b1), *rest = stacked.head
+        self.hW1c, self.hW1v, self.hb1 = W1[:, :3].contiguous(), W1[:, 3:].contiguous(), b1  # (M,3,H) (M,4,H)
+        self.hrest = rest                                                                    # [(M,H,H),(M,1,H)] ...
+        self._ws = {}
+
+    # ------------------------------------------------------------------ per soil
+    def soil_params(self, c: torch.Tensor) -> dict:
+        """Retention and head constants of U soils c (U, 3): family entries (U, M, K), per member (U, M)."""
+        P = self.stack.params(c)
+        Mn = self.M
+        t = {k: v.transpose(0, 1).contiguous() for k, v in P.items()}    # (U, M, K) and sres (U, M)
+        a, sres, rho = t["a"], t["sres"], t["rho"]
+        ws = (1.0 - sres)[..., None] * t["w"]
+        hbase = torch.matmul(c, self.hW1c) + self.hb1                   # (M, U, H)
+        ad = a * t["delta"]
+        return {"a": a, "b": t["b"], "delta": t["delta"], "ad": ad, "q": torch.exp(ad.clamp_max(700.0)), "na": -a,
+                "w": t["w"], "sres": sres,
+                "rho": rho, "W1": ws * (1.0 - rho) / Mn, "W2": ws * rho / Mn, "ws": ws, "c0": sres.mean(-1),
+                "hbase": hbase.transpose(0, 1).contiguous()}          # (U, M, H)
+
+    @staticmethod
+    def gather(Q: dict, idx: torch.Tensor | None, i: int, j: int) -> dict:
+        """The soil constants of points i:j (idx: soil row of every point; None: one soil for all points)."""
+        if idx is None:
+            return Q
+        r = idx[i:j]
+        return {k: v.index_select(0, r) for k, v in Q.items()}
+
+    # ------------------------------------------------------------------ per state
+    def prepare(self, Q: dict, st: dict, sync: bool = True) -> dict:
+        """State constants of a chunk (``st``: the members' states in (C, M, ...) layout): the scanning
+        coefficients of :func:`scan_coeffs` (the same expressions; selections by exact 0/1 ``lerp`` instead of
+        ``where``, ~5x cheaper on the CPU), the direction as a 0/1 weight and the target test. ``sync``: allowed
+        to read a flag back (skip the target selection in chunks without targets; False on ``meta``)."""
+        l_rev, l_tgt = st["l_rev"], st["l_tgt"]
+        C, Mn = l_rev.shape
+        shape = (C, Mn, self.K)
+        dt = l_rev.dtype
+        a, b, ad = Q["a"], Q["b"], Q["ad"]
+        dry = st["direction"] < 0                                        # (C, M)
+        dryK = dry.to(dt)[..., None].expand(shape).contiguous()
+        tgK = st["has_tgt"].to(dt)[..., None].expand(shape)
+        zr = a * (l_rev[..., None] - b)
+        zt = a * (l_tgt[..., None] - b)
+        Edr, Ewr = torch.sigmoid(-zr), torch.sigmoid(-(zr + ad))
+        Edt, Ewt = torch.sigmoid(-zt), torch.sigmoid(-(zt + ad))
+        Er, Et = st["E_rev"], st["E_tgt"]
+        Bd1 = Er / Edr.clamp_min(TINY)
+        Bd2 = (Er - Et).clamp_min(0.0) / (Edr - Edt).clamp_min(TINY)
+        Bdf = Et / Edt.clamp_min(TINY)
+        Bw1 = (1.0 - Er) / (1.0 - Ewr).clamp_min(TINY)
+        Bw2 = (Et - Er).clamp_min(0.0) / (Ewt - Ewr).clamp_min(TINY)
+        Bwf = (1.0 - Et) / (1.0 - Ewt).clamp_min(TINY)
+        sel = torch.lerp                                                 # lerp(x, y, 0) = x, lerp(x, y, 1) = y
+        A_near = sel(sel(1.0 - Bw1, torch.addcmul(Er, Bw2, Ewr, value=-1.0), tgK),
+                     sel(torch.zeros_like(Er), torch.addcmul(Er, Bd2, Edr, value=-1.0), tgK), dryK)
+        B_near = sel(sel(Bw1, Bw2, tgK), sel(Bd1, Bd2, tgK), dryK)
+        A_far = sel(1.0 - Bwf, torch.zeros_like(Er), dryK)
+        B_far = sel(Bwf, Bdf, dryK)
+        th = torch.where(st["has_tgt"], torch.where(dry, l_tgt, -l_tgt), torch.full_like(l_tgt, _INF))
+        sg = 2.0 * dry.to(dt) - 1.0
+        any_tgt = bool(st["has_tgt"].any()) if sync else True
+        return {"dry": dryK, "sg": sg, "th": th, "P_rev": st["P_rev"], "A_near": A_near, "B_near": B_near,
+                "A_far": A_far, "B_far": B_far, "any_tgt": any_tgt, "q": Q["q"], "na": Q["na"]}
+
+    # ------------------------------------------------------------------ curves at l
+    def curves(self, l: torch.Tensor, Q: dict, pre: dict, grad: bool = True, members: bool = False,
+               mains: bool = False) -> dict:
+        """Ensemble-mean S_r at l (C,) and dS_r/dl; ``members``: each member's S_r (C, M); ``mains``: the main
+        curves E_d, E_w and their l-derivatives per family (for the p*/chi head).
+
+        Main curves from one exponential: e = exp(a (l - b)), E_d = 1 / (1 + e), E_w = 1 / (1 + e q) with
+        q = exp(a delta) (the logistic of :func:`main_curves`; dE/dl = -a e E^2). The clamps of :func:`families_d`
+        are one clamp to [E_w, E_d] each (E_w <= E_d), their derivatives the active piece, selected by exact 0/1
+        weights."""
+        C = l.shape[0]
+        Mn, K = self.M, self.K
+        J = Mn * K
+        w = self._workspace(C, l.dtype, l.device)
+        e, eq, Ed, Ew, Em, E, Es, Ep = (w[k] for k in ("e", "eq", "Ed", "Ew", "Em", "E", "Es", "Ep"))
+        torch.sub(l[:, None, None], Q["b"], out=e)
+        e.mul_(Q["a"]).exp_()                                   # e = exp(a (l - b))
+        torch.mul(e, pre["q"], out=eq)
+        torch.add(e, 1.0, out=Ed).reciprocal_()
+        torch.add(eq, 1.0, out=Ew).reciprocal_()
+        dry = pre["dry"]
+        torch.lerp(Ew, Ed, dry, out=Em)                         # the main curve of the point's direction
+        if pre["any_tgt"]:
+            bey = torch.gt(pre["sg"] * l[:, None], pre["th"]).to(l.dtype)[..., None]
+            A, B = w["A"], w["B"]
+            torch.lerp(pre["A_near"], pre["A_far"], bey, out=A)
+            torch.lerp(pre["B_near"], pre["B_far"], bey, out=B)
+        else:
+            A, B = pre["A_near"], pre["B_near"]
+        torch.addcmul(A, B, Em, out=E)                          # the scaling part, before its clamp
+        torch.clamp(E, Ew, Ed, out=Es)
+        Pr = pre["P_rev"]
+        torch.clamp(Pr, Ew, Ed, out=Ep)                         # the independent-domain part
+        uni = Q["W1"].shape[0] == 1
+        out = {}
+
+        def wsum(X, Y):
+            if uni:
+                return torch.mv(X.view(C, J), Q["W1"].reshape(J)) + torch.mv(Y.view(C, J), Q["W2"].reshape(J))
+            return (Q["W1"] * X + Q["W2"] * Y).reshape(C, J).sum(1)
+
+        out["S"] = Q["c0"] + wsum(Es, Ep)
+        if members:
+            out["Sm"] = Q["sres"] + (Q["W1"] * Es + Q["W2"] * Ep).sum(-1) * Mn
+        if grad or mains:
+            na = pre["na"]                                      # -a
+            dEd, dEw = w["dEd"], w["dEw"]
+            torch.mul(e, Ed, out=dEd).mul_(Ed).mul_(na)         # dE_d/dl = -a e E_d^2 = -a E_d (1 - E_d)
+            torch.mul(eq, Ew, out=dEw).mul_(Ew).mul_(na)
+        if grad:
+            dEs, dEp, m = w["dEs"], w["dEp"], w["m"]
+            torch.lerp(dEw, dEd, dry, out=dEs).mul_(B)          # B dE_main: inside the loop
+            dEs.lerp_(dEw, torch.lt(E, Ew, out=m))              # clamped to the wetting curve
+            dEs.lerp_(dEd, torch.gt(E, Ed, out=m))              # clamped to the drying curve
+            torch.lt(Pr, Ew, out=dEp).mul_(dEw)                 # the relay follows a main curve or is flat
+            dEp.add_(torch.gt(Pr, Ed, out=m).mul_(dEd))
+            out["dS"] = wsum(dEs, dEp)
+        if mains:
+            out.update(Ed=Ed.clone(), Ew=Ew.clone(), dEd=dEd.clone(), dEw=dEw.clone())
+        return out
+
+    def _workspace(self, C: int, dtype, device) -> dict:
+        """Preallocated (C, M, K) work arrays of :meth:`curves` (reused: no allocation, no page faults per call;
+        one evaluator per thread)."""
+        key = (C, dtype, str(device))
+        ws = self._ws.get(key)
+        if ws is None:
+            if len(self._ws) > 8:
+                self._ws.clear()
+            names = ("e", "eq", "Ed", "Ew", "Em", "A", "B", "E", "Es", "Ep", "dEd", "dEw", "dEs", "dEp", "m")
+            ws = {k: torch.empty((C, self.M, self.K), dtype=dtype, device=device) for k in names}
+            self._ws[key] = ws
+        return ws
+
+    # ------------------------------------------------------------------ inverse map
+    def invert(self, S_t: torch.Tensor, Q: dict, pre: dict, lo: float = L_LO, hi: float = L_HI,
+               max_iter: int = 100, early_exit: bool = True):
+        """l of the ensemble-mean curve at S_t (C,): safeguarded Newton in the bracket [lo, hi] (a bisection step
+        where a Newton step leaves the current bracket, the slope is not negative or the residual did not halve),
+        clipped to the bracket where S_t lies outside the curve's range there (as :func:`invert`)."""
+        a = torch.full_like(S_t, lo)
+        b = torch.full_like(S_t, hi)
+        ends = self.curves(torch.cat([a, b]), _rows(Q, 2), _rows(pre, 2), grad=False)["S"]
+        Sa, Sb = ends[:S_t.shape[0]], ends[S_t.shape[0]:]
+        clip_lo = S_t >= Sa                               # wetter than the curve's top: saturated end
+        clip_hi = S_t <= Sb                               # drier than its driest point in the bracket
+        fa, fb = Sa - S_t, Sb - S_t
+        den = fa - fb
+        l = torch.where(den > 0, a + fa / torch.where(den > 0, den, 1.0) * (b - a), 0.5 * (a + b))  # secant start
+        l = l.clamp(lo, hi)
+        done = clip_lo | clip_hi
+        f_old = torch.maximum(fa.abs(), fb.abs())
+        for _ in range(max_iter):
+            c = self.curves(l, Q, pre)
+            f, df = c["S"] - S_t, c["dS"]
+            wet = f > 0
+            a = torch.where(wet, l, a)                       # f(a) > 0 > f(b)
+            b = torch.where(wet, b, l)
+            step = f / torch.where(df < 0, df, -1.0)
+            ln = l - step
+            tol = 1e-15 * (1.0 + l.abs())
+            conv = (f.abs() <= 4.5e-16) | (step.abs() <= tol) | (b - a <= tol)
+            bad = (df >= 0) | ~((ln > a) & (ln < b)) | (f.abs() > 0.5 * f_old)
+            ln = torch.where(bad & ~conv, 0.5 * (a + b), ln)
+            ln = torch.where(conv & ((ln <= a) | (ln >= b)), l, ln)   # a converged point stays in its bracket
+            l = torch.where(done, l, ln)
+            f_old = torch.where(bad, f_old, f.abs())
+            done = done | conv
+            if early_exit and bool(done.all()):
+                break
+        l = torch.where(clip_lo, torch.full_like(l, lo), l)
+        return torch.where(clip_hi, torch.full_like(l, hi), l)
+
+    # ------------------------------------------------------------------ p*, chi
+    def heads_jvp(self, Q: dict, S: torch.Tensor, direction: torch.Tensor, l: torch.Tensor, dl: torch.Tensor,
+                  mains: dict):
+        """:meth:`Stacked.heads_jvp` on points-first tensors: p*, chi of every member (M, C) and d/dS along
+        (dS, dl) = (1, dl); ``mains`` = :meth:`curves` (mains=True) at l."""
+        Ed, Ew, dEd, dEw = mains["Ed"], mains["Ew"], mains["dEd"], mains["dEw"]
+        sres, w = Q["sres"], Q["w"]
+        one_m = 1.0 - sres
+        Sd = sres + one_m * (w * Ed).sum(-1)                # (C, M): each member's main curves at l
+        Sw = sres + one_m * (w * Ew).sum(-1)
+        d1 = dl[:, None]
+        dSd = one_m * (w * dEd).sum(-1) * d1
+        dSw = one_m * (w * dEw).sum(-1) * d1
+        den_raw = Sd - Sw
+        den = den_raw.clamp_min(1e-9)
+        dden = torch.where(den_raw >= 1e-9, dSd - dSw, 0.0)
+        S1 = S[:, None]
+        lam_raw = (S1 - Sw) / den
+        dlam_raw = (1.0 - dSw) / den - (S1 - Sw) * dden / (den * den)
+        lam = lam_raw.clamp(0.0, 1.0)
+        dlam = torch.where((lam_raw >= 0.0) & (lam_raw <= 1.0), dlam_raw, 0.0)
+        C, Mn = lam.shape
+        # first layer: the soil's share (hbase, per soil) + the four state features, value and tangent stacked
+        f = torch.empty((Mn, 2 * C, 4), dtype=S.dtype, device=S.device)
+        f[:, :C, 0] = (2.0 * S - 1.0)
+        f[:, :C, 1] = direction.to(S.dtype)
+        f[:, :C, 2] = (l - 4.0) / 3.0
+        f[:, :C, 3] = (2.0 * lam - 1.0).T
+        f[:, C:, 0] = 2.0
+        f[:, C:, 1] = 0.0
+        f[:, C:, 2] = dl / 3.0
+        f[:, C:, 3] = (2.0 * dlam).T
+        z = torch.bmm(f, self.hW1v)                         # (M, 2C, H)
+        hb = Q["hbase"]                                     # (U, M, H), U = 1 or C
+        z[:, :C] += hb.transpose(0, 1)
+        nl = len(self.hrest)
+        for i in range(nl + 1):
+            if i > 0:
+                W, bb = self.hrest[i - 1]
+                z = torch.bmm(z, W)
+                z[:, :C] += bb
+            if i < nl:
+                zv, zt = z[:, :C], z[:, C:]
+                s = torch.sigmoid(zv)
+                ds = s * (1.0 + zv * (1.0 - s))             # silu'(z)
+                zt.mul_(ds)
+                zv.mul_(s)                                  # silu(z) = z sigmoid(z), in place
+        h, dh = z[:, :C], z[:, C:]
+        q = 4.0 * S * (1.0 - S)
+        p = q * h[..., 0]
+        dp = 4.0 * (1.0 - 2.0 * S) * h[..., 0] + q * dh[..., 0]
+        chi = torch.sigmoid(h[..., 1])
+        dchi = chi * (1.0 - chi) * dh[..., 1]
+        return p, chi, dp, dchi
+
+
+def _rows(pre: dict, times: int) -> dict:
+    """State constants repeated ``times`` along the point axis (to evaluate several l per point in one pass)."""
+    return {k: (v.repeat((times,) + (1,) * (v.dim() - 1)) if torch.is_tensor(v) and v.dim() >= 1 and v.shape[0] > 1
+                else v) for k, v in pre.items()}
+
+
+def points_first(states: list[dict], i: int, j: int) -> dict:
+    """Points i:j of the members' states in points-first layout (C, M, ...) (one copy)."""
+    return {k: torch.stack([st[k][i:j] for st in states], 1) for k in states[0]}
