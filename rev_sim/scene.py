@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rev2dike.errors import InputError, require
+from rev2dike.errors import require
 from rev2dike import tomlspec as T
 from rev2dike.tomlspec import number as _num, table as _table
 
