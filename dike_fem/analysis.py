@@ -511,6 +511,7 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
     # ---------------------------------------------------------------- dense FoS(t): refinement near the minimum
     n_req = len(rows)
     stopped = None
+    refine_failed = []
     cand = sorted(states)
     min_gap = max(t_end / 400.0, 1e-9)
     for _ in range(n_refine):
@@ -522,7 +523,15 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
         mech.restore(insitu_at[before])
         h = hyd_at[before]
         _apply_blend(mech, h, h, 1.0)
-        evaluate(t_new, states[t_new], True, None)
+        try:
+            evaluate(t_new, states[t_new], True, None)
+        except InstabilityError as e:
+            # an added time must not end the analysis: it is left out, with the candidates and events near it
+            log.warning("t = %.2f h (a time added by the refinement) left out: %s", t_new / 3600, e)
+            refine_failed.append({"t": t_new, "reason": str(e)})
+            near = t_end / 50.0
+            cand = [c for c in cand if abs(c - t_new) > near]
+            event_t = [x for x in event_t if abs(x - t_new) > near]
     else:
         stopped = f"the limit of {n_refine} extra times" if n_refine else None
     if writer is not None:
@@ -553,7 +562,8 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
                f"({ss['dt_cuts']} time-step cuts), mass balance error {seep.mass_balance_error():.2e}",
                "fos_tol": so.tol, "solver_rtol": so.rtol, "jump": so.jump, "max_it": so.max_it,
                "slopes": list(spec.slopes), "times_requested": list(spec.times),
-               "refine": {"max": n_refine, "requested": n_req, "added": len(rows) - n_req, "stopped": stopped},
+               "refine": {"max": n_refine, "requested": n_req, "added": len(rows) - n_req, "stopped": stopped,
+                          "failed": refine_failed},
                "fos": rows, "fos_min": {k: mn[k] for k in ("t", "fos", "water_level", "F_lo", "F_hi", "rain",
                                                            "refined")},
                "phreatic": phreatic, "seepage": ss, "input": spec.source, "wall_s": time.perf_counter() - t_wall,

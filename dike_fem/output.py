@@ -594,6 +594,9 @@ def write_report(path, summary: dict, figures: list[str]) -> Path:
                   f"extra global FoS evaluations at seepage step times between the minimum and its neighbours "
                   f"(rain and water-level changes first): {ref.get('added', 0)} added"
                   + (f" ({ref['stopped']})" if ref.get("stopped") else "") + "."]
+        for f in ref.get("failed") or []:
+            lines.append(f"* t = {_hours(f['t'])} h left out (no equilibrium under its pore pressures): "
+                         f"{f['reason']}")
     if rows and any("mechanism" in r for r in rows):
         lines += ["", "Mechanism (plastic-strain-weighted centre of its core):", "",
                   "| t (h) | global mechanism x, y (m) | side | max plastic strain increment |", "|---|---|---|---|"]
