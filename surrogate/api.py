@@ -310,13 +310,40 @@ class Surrogate:
         require(dev == self.device or (dev.type == self.device.type and self.device.index is None), "state",
                 f"a state on {dev}", f"a state on the model's device {self.device} (make it with initial_state)")
 
+    #: largest state-constant cache kept on a state (bytes); larger states recompute the constants per call
+    CACHE_BYTES = 256 * 2 ** 20
+
     def _fast_chunks(self, state: SurrogateState, porosity=None):
-        """(i, j, soil constants, state constants) of every chunk of points."""
+        """[(i, j, soil constants, state constants)] of every chunk of points. The state constants (scanning
+        coefficients) depend only on the state and the soil, so they are kept on the state object and reused by
+        the next call (a Newton iteration of the FE step calls the retention several times per state); the cache
+        is checked on every call (same model, chunking, soil arrays, and the same member tensors unmodified)."""
         self._check_state_device(state)
+        por = state.porosity if porosity is None else np.broadcast_to(np.asarray(porosity, np.float64),
+                                                                       state.porosity.shape)
+        tensors = [v for st in state.members for v in st.values()]
+        chunks = _chunks(len(state), self.device)
+        cache = state.__dict__.get("_fused_cache")
+        if (cache is not None and cache["fused"] is self._fused and cache["chunks"] == chunks
+                and len(cache["tensors"]) == len(tensors)
+                and all(a is b and a._version == v for (a, v), b in zip(cache["tensors"], tensors))
+                and all(np.array_equal(x, y) for x, y in zip(cache["soil"],
+                                                               (por, state.theta_drying, state.theta_wetting)))):
+            return cache["parts"]
         Q, idx = self._soil_rows(state, porosity)
-        for i, j in _chunks(len(state), self.device):
+        sync = self.device.type != "meta"
+        parts = []
+        for i, j in chunks:
             q = M.Fused.gather(Q, idx, i, j)
-            yield i, j, q, self._fused.prepare(q, M.points_first(state.members, i, j), sync=self.device.type != "meta")
+            parts.append((i, j, q, self._fused.prepare(q, M.points_first(state.members, i, j), sync=sync)))
+        nbytes = sum(v.numel() * v.element_size() for _, _, q, pre in parts for v in pre.values()
+                     if torch.is_tensor(v))
+        if sync and nbytes <= self.CACHE_BYTES:
+            state.__dict__["_fused_cache"] = {
+                "fused": self._fused, "chunks": chunks, "tensors": [(v, v._version) for v in tensors],
+                "soil": (np.array(por, copy=True), state.theta_drying.copy(), state.theta_wetting.copy()),
+                "parts": parts}
+        return parts
 
     def _fast_curves(self, x, state: SurrogateState, porosity=None, grad: bool = True, members: bool = False):
         """Fused S_r (mean; ``members``: per member, (N, M)) and dS_r/dx at dimensionless suction x."""
@@ -347,8 +374,7 @@ class Surrogate:
                 acc["l"].append(l); acc["dSdl"].append(c["dS"]); acc["Sm"].append(c["Sm"])
                 if heads:
                     dldS = torch.where(M.at_bracket(l), 0.0, 1.0 / torch.clamp(c["dS"], max=-1e-300))
-                    for k, v in zip(("p", "chi", "dp", "dchi"),
-                                    self._fused.heads_jvp(q, St, d_t[i:j], l, dldS, c)):
+                    for k, v in zip(("p", "chi", "dp", "dchi"), self._heads_chunked(q, St, d_t[i:j], l, dldS, c)):
                         acc[k].append(v)
             out = {k: torch.cat(v, 1 if k in ("p", "chi", "dp", "dchi") else 0) for k, v in acc.items()}
             l = out["l"]
@@ -365,8 +391,24 @@ class Surrogate:
             acc = []
             for i, j, q, pre in self._fast_chunks(state, porosity):
                 c = self._fused.curves(inv["l"][i:j], q, pre, grad=False, mains=True)
-                acc.append(self._fused.heads_jvp(q, inv["S"][i:j], d_t[i:j], inv["l"][i:j], inv["dldS"][i:j], c))
+                acc.append(self._heads_chunked(q, inv["S"][i:j], d_t[i:j], inv["l"][i:j], inv["dldS"][i:j], c))
             return dict(zip(("p", "chi", "dp", "dchi"), _cat(acc)))
+
+    HEAD_CHUNK = 256  # cpu: points per head pass ((M, 2 x 256, H) float64 work arrays stay in L2)
+
+    def _heads_chunked(self, q, S, d, l, dl, mains):
+        """:meth:`surrogate.model.Fused.heads_jvp` in sub-chunks of HEAD_CHUNK points (cpu)."""
+        n = S.shape[0]
+        size = n if self.device.type != "cpu" else self.HEAD_CHUNK
+        if n <= size:
+            return self._fused.heads_jvp(q, S, d, l, dl, mains)
+        out = []
+        for a in range(0, n, size):
+            b = min(a + size, n)
+            qa = q if q["W1"].shape[0] == 1 else {k: v[a:b] for k, v in q.items()}
+            out.append(self._fused.heads_jvp(qa, S[a:b], d[a:b], l[a:b], dl[a:b],
+                                             {k: v[a:b] for k, v in mains.items() if k in ("Ed", "Ew", "dEd", "dEw")}))
+        return _cat(out)
 
     def _l_of_S(self, S_t, c, state, members=None, Ps=None, st=None):
         """l of the ensemble-mean curve (members=None) or of each member (members=True: shape (M, N)) at S_t."""

@@ -108,6 +108,13 @@ class VanGenuchten:
         with np.errstate(divide="ignore"):
             return 1.0 / np.minimum(self.dSr_ds(s), -_TINY)
 
+    def suction_and_dsuction_dSr(self, Sr):
+        """(:meth:`suction`, :meth:`dsuction_dSr`) from one pass: the same expressions (bit-identical results), the
+        inverse computed once (the baseline of the surrogate's full evaluation in ``bench surrogate-speed``)."""
+        s = self.suction(Sr)
+        with np.errstate(divide="ignore"):
+            return s, 1.0 / np.minimum(self.dSr_ds(s), -_TINY)
+
     @classmethod
     def fit(cls, s, Sr, free_m: bool = True, fit_S_res: bool = True) -> "VanGenuchten":
         """Least-squares fit of Sr(s) on points (``s`` in Pa). ``free_m`` fits m independently of n (as the thesis

@@ -139,26 +139,71 @@ def speed(ctx) -> None:
     Sr = np.clip(m.Sr(s, st), 0, 1)
 
     def timed(fn, reps):
+        """Best of ``reps`` timed calls after one warm-up (the machine is shared: the best is the least disturbed)."""
         fn()
-        if dev.startswith("cuda"):
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
+        best = float("inf")
         for _ in range(reps):
+            if dev.startswith("cuda"):
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
             fn()
-        if dev.startswith("cuda"):
-            torch.cuda.synchronize()
-        return (time.perf_counter() - t0) / reps
+            if dev.startswith("cuda"):
+                torch.cuda.synchronize()
+            best = min(best, time.perf_counter() - t0)
+        return best
+
+    from surrogate.baselines import HysteresisScaling, HysteresisState, VanGenuchten
+
+    # the van Genuchten baseline of the same passes (thesis fit, REFERENCE.md section 7), numpy, same points
+    vg = VanGenuchten(alpha=2.7e-4, n=7.0, m=1.23, S_res=0.05)
+    Sr_vg = vg.Sr(s)
+
+    def vg_full():
+        sv, dsv = vg.suction_and_dsuction_dSr(Sr_vg)
+        return sv, dsv, Sr_vg * sv, sv + Sr_vg * dsv, Sr_vg  # suction, ds/dSr, p_cap = S_r s and d/dSr, chi = S_r
+
+    ks = HysteresisScaling(vg, VanGenuchten(alpha=5.4e-4, n=7.0, m=1.23, S_res=0.05))
+    kst = HysteresisState.initial(n)
+    for s_step in (rng.uniform(500, 8000, n), rng.uniform(100, 500, n)):  # the surrogate's history: wetting scans
+        kst = ks.update(s_step, kst)
+
+    def cold():
+        st.__dict__.pop("_fused_cache", None)  # a state seen for the first time: its scanning constants computed
+        return m.Sr_and_dSr_ds(s, st)
 
     reps = 3 if ctx.size == "ci" else 5
+    t_vg = timed(lambda: vg.Sr_and_dSr_ds(s), reps)
+    t_vgf = timed(vg_full, reps)
+    t_ks = timed(lambda: ks.Sr_and_dSr_ds(s, kst), reps)
     t_ret = timed(lambda: m.Sr_and_dSr_ds(s, st), reps)
+    t_cold = timed(cold, reps)
     t_two = timed(lambda: (m.Sr(s, st), m.dSr_ds(s, st)), reps)
     t_upd = timed(lambda: m.update(s, st), reps)
     t_all = timed(lambda: m.evaluate(Sr, None, st), max(1, reps - 1))
+    fast = m.fast
+    m.fast = False  # the reference batched path (surrogate.model's readable functions), same points, same run
+    t_ref_ret = timed(lambda: m.Sr_and_dSr_ds(s, st), 1)
+    t_ref_all = timed(lambda: m.evaluate(Sr, None, st), 1)
+    m.fast = fast
     ctx.metric("retention_evals_per_s", n / t_ret, unit="1/s")
+    ctx.metric("retention_cold_evals_per_s", n / t_cold, unit="1/s")
     ctx.metric("retention_two_calls_evals_per_s", n / t_two, unit="1/s")
     ctx.metric("update_evals_per_s", n / t_upd, unit="1/s")
     ctx.metric("full_evaluate_evals_per_s", n / t_all, unit="1/s")
+    ctx.metric("vg_retention_evals_per_s", n / t_vg, unit="1/s")
+    ctx.metric("vg_full_evals_per_s", n / t_vgf, unit="1/s")
+    ctx.metric("scaling_retention_evals_per_s", n / t_ks, unit="1/s")
+    ctx.metric("retention_ratio_to_vg", t_ret / t_vg)
+    ctx.metric("retention_cold_ratio_to_vg", t_cold / t_vg)
+    ctx.metric("full_ratio_to_vg", t_all / t_vgf)
+    ctx.metric("reference_retention_evals_per_s", n / t_ref_ret, unit="1/s")
+    ctx.metric("reference_full_evaluate_evals_per_s", n / t_ref_all, unit="1/s")
     ctx.metric("points", n)
     ctx.metric("members", len(m.members))
     ctx.note(f"torch {torch.__version__} on {dev} ({torch.get_num_threads()} threads); {'trained model ' + path if path else 'untrained ensemble'}; "
-             "retention = Sr_and_dSr_ds (one pass); two calls = Sr then dSr_ds; full = suction, p_cap, chi with d/dSr, spreads, OOD")
+             "best of the repeats; retention = Sr_and_dSr_ds (one pass, the state's scanning constants cached on the "
+             "state as in the Newton iterations of an FE step); cold = the same on a state seen for the first time; "
+             "two calls = Sr then dSr_ds; full = suction, p_cap, chi with d/dSr, spreads, OOD; "
+             "ratios = surrogate time per point / van Genuchten time per point (vg: Sr_and_dSr_ds; vg full: suction "
+             "and ds/dSr in one pass, p_cap = S_r s, chi = S_r); scaling = Kool-Parker hysteresis on the same points; "
+             "reference = the readable batched path (Surrogate.fast = False)")

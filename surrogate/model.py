@@ -604,6 +604,9 @@ class Fused:
         l = l.clamp(lo, hi)
         done = clip_lo | clip_hi
         f_old = torch.maximum(fa.abs(), fb.abs())
+        step_old = torch.full_like(l, _INF)
+        out = l                                           # the full-size result; the loop works on the active set
+        act = None                                        # indices of the active points in ``out`` (None: all)
         for _ in range(max_iter):
             c = self.curves(l, Q, pre)
             f, df = c["S"] - S_t, c["dS"]
@@ -612,17 +615,33 @@ class Fused:
             b = torch.where(wet, b, l)
             step = f / torch.where(df < 0, df, -1.0)
             ln = l - step
-            tol = 1e-15 * (1.0 + l.abs())
-            conv = (f.abs() <= 4.5e-16) | (step.abs() <= tol) | (b - a <= tol)
             bad = (df >= 0) | ~((ln > a) & (ln < b)) | (f.abs() > 0.5 * f_old)
+            sa = step.abs()
+            tol = 1e-15 * (1.0 + l.abs())
+            # converged: residual at round-off, bracket closed, or a Newton step in the quadratic regime
+            # (|step| <= 1e-8 and <= 1e-2 of the last one: the error after it is ~ curvature x step^2 < 1e-15)
+            conv = (f.abs() <= 4.5e-16) | (sa <= tol) | (b - a <= tol) | (~bad & (sa <= 1e-8) & (sa <= 1e-2 * step_old))
             ln = torch.where(bad & ~conv, 0.5 * (a + b), ln)
             ln = torch.where(conv & ((ln <= a) | (ln >= b)), l, ln)   # a converged point stays in its bracket
             l = torch.where(done, l, ln)
             f_old = torch.where(bad, f_old, f.abs())
+            step_old = torch.where(bad, step_old, sa)
             done = done | conv
-            if early_exit and bool(done.all()):
+            if not early_exit:
+                continue
+            n_act = int((~done).sum())
+            if n_act == 0:
                 break
-        l = torch.where(clip_lo, torch.full_like(l, lo), l)
+            if n_act <= l.shape[0] // 2 and l.shape[0] >= 64:   # go on with the points not yet converged only
+                keep = torch.nonzero(~done).reshape(-1)
+                out = out.index_put((act,), l) if act is not None else l.clone()
+                act = keep if act is None else act.index_select(0, keep)
+                l, a, b, S_t, f_old, step_old, done = (v.index_select(0, keep) for v in
+                                                       (l, a, b, S_t, f_old, step_old, done))
+                Q = _take(Q, keep, self.M)
+                pre = _take(pre, keep, self.M)
+        out = out.index_put((act,), l) if act is not None else l
+        l = torch.where(clip_lo, torch.full_like(out, lo), out)
         return torch.where(clip_hi, torch.full_like(l, hi), l)
 
     # ------------------------------------------------------------------ p*, chi
@@ -679,6 +698,12 @@ class Fused:
         chi = torch.sigmoid(h[..., 1])
         dchi = chi * (1.0 - chi) * dh[..., 1]
         return p, chi, dp, dchi
+
+
+def _take(d: dict, idx: torch.Tensor, Mn: int) -> dict:
+    """The points idx of a dict of points-first constants (entries of one row, per soil, broadcast unchanged)."""
+    return {k: (v.index_select(0, idx) if torch.is_tensor(v) and v.dim() >= 1 and v.shape[0] > 1 else v)
+            for k, v in d.items()}
 
 
 def _rows(pre: dict, times: int) -> dict:
