@@ -433,7 +433,7 @@ def total_d(l: torch.Tensor, P: dict, st: dict, co: dict | None = None):
 #   clamps of :func:`families_d` collapse to one clamp each (E_w <= E_d holds because delta >= 0), with the
 #   derivative of the active piece;
 # * the inverse map is a bracketed, safeguarded Newton iteration on the ensemble-mean curve (bisection fallback),
-#   converging to round-off in ~5-8 passes instead of 34;
+#   converging to round-off in ~5-8 passes (the tail on the unconverged points only) instead of 58;
 # * the p*/chi head evaluates value and tangent (forward-mode derivative) of all members with one batched matmul per
 #   layer, the soil's share of the first layer precomputed per soil.
 # tests/test_surrogate_fused.py checks it against the reference functions above (values and derivatives).
