@@ -36,31 +36,10 @@ import dike_fem._dolfinx  # noqa: F401
 from rev2dike.errors import InputError, InstabilityError
 
 from .geometry import BOUNDARIES, ZONES, build_dike, mesh_from_builder, read_msh
-from .spec import AnalysisSpec, load
+from .spec import AnalysisSpec, load, load_surrogate  # noqa: F401 (load_surrogate: importable from here as before)
 from .stability import REFINE_DEFAULT   # extra FoS times around the minimum (`dike analyze --refine N`)
 
 log = logging.getLogger(__name__)
-
-
-def load_surrogate(spec: AnalysisSpec):
-    """The surrogate of ``[surrogate]`` (``surrogate.load(model, D50=..., gamma=...)``), or None when no material
-    uses it. Loaded before any mesh or solver is built (a bad model file or card is an input error)."""
-    if not any(m.uses_surrogate for m in spec.materials.values()):
-        return None
-    import torch
-
-    import surrogate
-
-    torch.set_num_threads(1)   # small batches per rank: one thread is fastest (and the machine is shared)
-    sur = spec.surrogate
-    model = surrogate.load(sur["model"], D50=sur["D50"], gamma=sur["gamma"])
-    for zname, m in spec.materials.items():
-        if m.strength == "direct" and not bool(getattr(model, "has_strength", False)):
-            raise InputError(f"materials.{zname}.strength", "direct",
-                             "a surrogate with a strength head (Surrogate.strength(Sr, porosity, state))",
-                             hint=f"{Path(sur['model']).name} has none: use strength = \"bishop\" or retrain "
-                                  "with --triaxial records")
-    return model
 
 
 def _hydraulic_materials(spec: AnalysisSpec, zones_present, model=None) -> dict:
@@ -188,7 +167,7 @@ def _events(scenario, t_end: float) -> list[float]:
     return sorted(set(ev))
 
 
-def _next_refinement(rows, candidates, events, min_gap: float, contrast: float = 0.0):
+def _next_refinement(rows, candidates, events, min_gap: float, contrast: float = 0.0, failed=()):
     """The next extra FoS time (a seepage step time in ``candidates``), or (None, reason).
 
     The two intervals next to the smallest FoS so far: one with a rain or water-level change (``events``) inside
@@ -196,7 +175,7 @@ def _next_refinement(rows, candidates, events, min_gap: float, contrast: float =
     so the minimum ends up bracketed), the one towards the lower neighbour on a tie; the time is the event, else the
     interval's middle, snapped to the nearest candidate at least ``min_gap`` from the interval's ends. An interval
     whose far end is within ``contrast`` (the FoS tolerance) of the minimum is refined only at an event (a flat
-    FoS(t) there: no minimum to locate)."""
+    FoS(t) there: no minimum to locate); one that holds a ``failed`` time (no equilibrium there) is not refined."""
     order = sorted(rows, key=lambda r: r["t"])
     ts = [r["t"] for r in order]
     if len(order) < 2:
@@ -215,7 +194,7 @@ def _next_refinement(rows, candidates, events, min_gap: float, contrast: float =
         ivs.append((0 if ev else 1, -L, f_far, ta, tb, ev))
     for _, _, f_far, a, b, ev in sorted(ivs, key=lambda v: v[:3]):
         inside = [c for c in candidates if a + min_gap <= c <= b - min_gap]
-        if not inside or (not ev and f_far - fmin <= contrast):
+        if not inside or (not ev and f_far - fmin <= contrast) or any(a < x < b for x in failed):
             continue
         target = ev[0] if ev else 0.5 * (a + b)
         return min(inside, key=lambda c: abs(c - target)), None
@@ -515,7 +494,8 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
     cand = sorted(states)
     min_gap = max(t_end / 400.0, 1e-9)
     for _ in range(n_refine):
-        t_new, stopped = _next_refinement(rows, cand, event_t, min_gap, contrast=so.tol)
+        t_new, stopped = _next_refinement(rows, cand, event_t, min_gap, contrast=so.tol,
+                                          failed=[f["t"] for f in refine_failed])
         t_new = comm.bcast(t_new, root=0)
         if t_new is None:
             break
@@ -526,12 +506,9 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
         try:
             evaluate(t_new, states[t_new], True, None)
         except InstabilityError as e:
-            # an added time must not end the analysis: it is left out, with the candidates and events near it
+            # an added time must not end the analysis: it is left out, and its interval is not refined further
             log.warning("t = %.2f h (a time added by the refinement) left out: %s", t_new / 3600, e)
             refine_failed.append({"t": t_new, "reason": str(e)})
-            near = t_end / 50.0
-            cand = [c for c in cand if abs(c - t_new) > near]
-            event_t = [x for x in event_t if abs(x - t_new) > near]
     else:
         stopped = f"the limit of {n_refine} extra times" if n_refine else None
     if writer is not None:

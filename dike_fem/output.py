@@ -288,10 +288,12 @@ def plot_cells(mech, cell_values, path, title: str, label: str, cmap: str = "vir
         if big.any():
             c = tri.mean(1)
             idx = np.flatnonzero(big)
-            idx = idx[:: max(1, idx.size // 250)]
+            big = mag > 0.2 * mag.max()
+            idx = np.flatnonzero(big)
+            idx = idx[:: max(1, int(np.ceil(idx.size / 90)))]
             ax.quiver(c[idx, 0], c[idx, 1], a[idx, 0], a[idx, 1], color="tab:green", angles="xy", zorder=7,
-                      scale_units="xy", scale=mag.max() / (0.06 * (section.xs[-1] - section.xs[0])), width=0.0022,
-                      label="displacement increment (direction)")
+                      scale_units="xy", scale=mag.max() / (0.035 * (section.xs[-1] - section.xs[0])),
+                      width=0.0025, label="displacement increment (direction)")
     _draw_water(ax, section, water_level)
     return _finish(fig, ax, section, path, title, legend=head_corners is not None or arrows is not None)
 

@@ -142,6 +142,7 @@ def test_refinement_goes_towards_the_lower_neighbour_and_events_first():
     longer = rows[:3] + [{"t": 24.0, "fos": 1.3}]
     assert _next_refinement(longer, cand, [], 1.0)[0] == 15.0   # the longer interval first (both get halved)
     assert _next_refinement(rows, cand, [19.5], 1.0)[0] == 15.0  # an event next to an end does not count
+    assert _next_refinement(rows, cand, [], 1.0, failed=[15.0])[0] == 25.0   # no equilibrium at 15: the other side
     t, _ = _next_refinement(rows, cand, events=[12.0], min_gap=1.0)
     assert t == 12.0                          # an event in the interval first
     t, why = _next_refinement(rows + [{"t": 19.0, "fos": 1.3}, {"t": 21.0, "fos": 1.3}], cand, [], min_gap=1.5)
