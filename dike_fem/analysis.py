@@ -361,9 +361,8 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
         last = max(states)
         if n_refine > 0 and (solver.t - last >= keep_dt or any(abs(solver.t - e) < 1e-6 for e in event_t)):
             states[solver.t] = hydraulic_state()
-        bar.n = round(solver.t / 3600.0, 2)
         bar.set_postfix_str(f"dt {rec.dt:.3g} s", refresh=False)
-        bar.refresh()
+        bar.update(max(round(solver.t / 3600.0, 2) - bar.n, 0.0))   # (tqdm redraws at most twice a second)
 
     header_done = [False]
 
@@ -485,8 +484,7 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
                 phreatic.append({"t": t, "level": row["water_level"],
                                  "points": [{"label": lab, "x": float(x), "y": phreatic_elevation(segs, sgn, x)}
                                             for lab, x in probes]})
-        bar.n = bar.total
-        bar.refresh()
+        bar.update(max(bar.total - bar.n, 0.0))
     # ---------------------------------------------------------------- dense FoS(t): refinement near the minimum
     n_req = len(rows)
     stopped = None
