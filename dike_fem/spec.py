@@ -555,7 +555,7 @@ _MODEL_CHECKED: dict = {}
 def check_model_file(spec: AnalysisSpec) -> None:
     """``dike analyze --check``: the model file of [surrogate] that a material uses is a model written by
     ``rev2dike surrogate train`` and belongs to its card: a PyTorch archive, then loaded as the analysis loads it
-    (:func:`dike_fem.analysis.load_surrogate`: format, card hash, architecture, strength head). InputError
+    (:func:`load_surrogate`: format, card hash, architecture, strength head). InputError
     naming ``surrogate.model`` otherwise. (:func:`load` only checks that the file exists: the analysis reads it.)"""
     import zipfile
 
@@ -579,8 +579,6 @@ def check_model_file(spec: AnalysisSpec) -> None:
     if key not in _MODEL_CHECKED:
         from rev2dike.errors import Rev2DikeError
 
-        from .analysis import load_surrogate
-
         try:
             load_surrogate(spec)
         except Rev2DikeError:
@@ -588,3 +586,24 @@ def check_model_file(spec: AnalysisSpec) -> None:
         except Exception:  # noqa: BLE001 - a file that torch or the card reader cannot take
             raise InputError("surrogate.model", str(p), what, "it cannot be loaded with its card") from None
         _MODEL_CHECKED[key] = True
+
+
+def load_surrogate(spec: AnalysisSpec):
+    """The surrogate of ``[surrogate]`` (``surrogate.load(model, D50=..., gamma=...)``), or None when no material
+    uses it. Loaded before any mesh or solver is built (a bad model file or card is an input error)."""
+    if not any(m.uses_surrogate for m in spec.materials.values()):
+        return None
+    import torch
+
+    import surrogate
+
+    torch.set_num_threads(1)   # small batches per rank: one thread is fastest (and the machine is shared)
+    sur = spec.surrogate
+    model = surrogate.load(sur["model"], D50=sur["D50"], gamma=sur["gamma"])
+    for zname, m in spec.materials.items():
+        if m.strength == "direct" and not bool(getattr(model, "has_strength", False)):
+            raise InputError(f"materials.{zname}.strength", "direct",
+                             "a surrogate with a strength head (Surrogate.strength(Sr, porosity, state))",
+                             hint=f"{Path(sur['model']).name} has none: use strength = \"bishop\" or retrain "
+                                  "with --triaxial records")
+    return model

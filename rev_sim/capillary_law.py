@@ -30,7 +30,7 @@ one cluster per bridge). Capillary stress: Love-Weber of the bridge forces (Eq. 
 sigma_cap = (1/V) sum_b F_b d_b n_b (x) n_b (d_b centre distance, n_b unit branch vector; attractive F_b > 0 gives
 sigma_cap > 0), p_cap = tr(sigma_cap)/3 (Eq. 5.16), so p' = p + p_cap (Bishop, Eq. 1.36 with chi s = p_cap).
 
-Implementation: the force is a Warp kernel over the bridge list (:func:`bridge_forces_kernel`: gap, table lookup,
+Implementation: the force is a Warp kernel over the bridge list (:func:`rev_sim.dem.capillary_kernels.bridge_forces_kernel`: gap, table lookup,
 rupture flag, atomic accumulation into ``system.ext_f``), launched by the law every ``update_every`` DEM steps
 (default 10 = the DEM's neighbour-check interval, so the DEM keeps replaying its captured graph in between;
 the force is held constant over those steps, a change of gap of ~1e-6 D_c at the quasi-static rates). Bridge
@@ -48,7 +48,7 @@ import numpy as np
 import warp as wp
 
 from rev2dike.errors import require
-from rev_sim.dem.kernels import min_image
+from rev_sim.dem.capillary_kernels import bridge_forces_kernel
 
 f64 = wp.float64
 vec3d = wp.vec3d
@@ -158,58 +158,6 @@ def capillary_table(theta_deg: float) -> CapillaryTable:
     return tab
 
 
-# ------------------------------------------------------------------------------------------------ kernel
-@wp.kernel
-def bridge_forces_kernel(x: wp.array(dtype=vec3d), radius: wp.array(dtype=f64), bi: wp.array(dtype=int),
-                         bj: wp.array(dtype=int), vol: wp.array(dtype=f64), alive: wp.array(dtype=int),
-                         L: vec3d, periodic: vec3i, lv0: f64, dlv: f64, n_v: int, ds: f64, n_s: int, s_max: f64,
-                         Ftab: wp.array2d(dtype=f64), Htab: wp.array2d(dtype=f64), Dctab: wp.array(dtype=f64),
-                         gamma: f64, ext_f: wp.array(dtype=vec3d), fmag: wp.array(dtype=f64),
-                         curv: wp.array(dtype=f64), dist_out: wp.array(dtype=f64)):
-    """One thread per bridge: gap D, Derjaguin radius, bilinear table lookup of F* and H*, rupture beyond D_c
-    (``alive`` set to 0, for good: the pair re-forms a bridge only at contact), F n added to grain i and -F n to j
-    (attractive)."""
-    b = wp.tid()
-    fmag[b] = f64(0.0)
-    curv[b] = f64(0.0)
-    dist_out[b] = f64(0.0)
-    if alive[b] == 0:
-        return
-    i = bi[b]
-    j = bj[b]
-    d = min_image(x[j] - x[i], L, periodic)
-    dist = wp.length(d)
-    ri = radius[i]
-    rj = radius[j]
-    gap = dist - ri - rj
-    rs = f64(2.0) * ri * rj / (ri + rj)
-    lv = wp.log10(vol[b] / (rs * rs * rs))
-    u = wp.clamp((lv - lv0) / dlv, f64(0.0), f64(n_v - 1) - f64(1e-9))
-    i0 = int(wp.floor(u))
-    a = u - f64(i0)
-    dc = ((f64(1.0) - a) * Dctab[i0] + a * Dctab[i0 + 1]) * rs
-    s = wp.max(gap, f64(0.0)) / dc
-    if s > s_max:
-        alive[b] = 0
-        return
-    w = wp.clamp(s / ds, f64(0.0), f64(n_s - 1) - f64(1e-9))
-    j0 = int(wp.floor(w))
-    c = w - f64(j0)
-    w00 = (f64(1.0) - a) * (f64(1.0) - c)
-    w10 = a * (f64(1.0) - c)
-    w01 = (f64(1.0) - a) * c
-    w11 = a * c
-    fs = w00 * Ftab[i0, j0] + w10 * Ftab[i0 + 1, j0] + w01 * Ftab[i0, j0 + 1] + w11 * Ftab[i0 + 1, j0 + 1]
-    hs = w00 * Htab[i0, j0] + w10 * Htab[i0 + 1, j0] + w01 * Htab[i0, j0 + 1] + w11 * Htab[i0 + 1, j0 + 1]
-    F = f64(2.0) * f64(3.141592653589793) * gamma * rs * fs
-    n = d / dist
-    wp.atomic_add(ext_f, i, F * n)
-    wp.atomic_add(ext_f, j, -F * n)
-    fmag[b] = F
-    curv[b] = hs / rs
-    dist_out[b] = dist
-
-
 # ------------------------------------------------------------------------------------------------ the law
 @dataclass
 class CapillaryState:
@@ -236,7 +184,7 @@ class PendularLaw:
 
     Use: ``law.attach(system)`` once (after the dry consolidation), then ``law(system)`` every ``update_every``
     steps (``run_triaxial(..., wet_hook=law, hook_every=law.update_every)`` does it), ``law.state(system)`` for the
-    recorded state (``law.wet_state(system)`` as a :class:`rev_sim.triaxial.WetState`)."""
+    recorded state (``law.wet_state(system)`` as a :class:`rev_sim.wet_state.WetState`)."""
 
     def __init__(self, S_r: float, theta_deg: float = 0.0, gamma: float = GAMMA_WATER, *, init_gap: float = 0.1,
                  volume_mode: str = "fixed", update_every: int = 10, form_every: int = 50,
@@ -429,7 +377,7 @@ class PendularLaw:
                               void_volume=Vv, mean_force=float(F[a].mean()) if a.any() else 0.0)
 
     def wet_state(self, system):
-        from rev_sim.triaxial import WetState
+        from rev_sim.wet_state import WetState
 
         c = self.state(system)
         return WetState(suction=c.suction, S_r=c.S_r, p_cap=c.p_cap, n_bridges=c.n_bridges)

@@ -44,22 +44,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rev2dike.errors import InstabilityError, require
+from rev_sim.wet_state import WetState  # noqa: F401 (the hydraulics' state; importable from here as before)
 
 INERTIAL_LIMIT = 1e-3  # quasi-static below (GDR MiDi 2004)
 
 
 class InertialWarning(UserWarning):
     """The requested strain rate makes the test inertial (I > 1e-3)."""
-
-
-@dataclass
-class WetState:
-    """Hydraulic state of the REV at one instant (from the coupled engine); SI."""
-
-    suction: float = 0.0
-    S_r: float = 0.0
-    p_cap: float = 0.0
-    n_bridges: int = 0
 
 
 def inertial_number(strain_rate: float, d50: float, rho_s: float, p_eff: float) -> float:

@@ -379,7 +379,7 @@ class LBMHydraulics:
         return out
 
     def wet_state(self, system):
-        from rev_sim.triaxial import WetState
+        from rev_sim.wet_state import WetState
 
         m = self.measure()
         self.records.append(m)

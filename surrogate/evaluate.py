@@ -141,7 +141,7 @@ def evaluate_cases(model, cases, baselines: dict | None = None) -> dict:
 
 def held_out_cases(model, dataset):
     """The dataset's cases that the model was not trained or validated on (all of them for another dataset)."""
-    from surrogate.train import load_cases
+    from surrogate.data import load_cases
 
     cases, _ = load_cases(dataset)
     tr = model.card.get("training", {})
@@ -156,7 +156,7 @@ def held_out_cases(model, dataset):
 
 
 def _hash(dataset) -> str:
-    from surrogate.train import load_cases
+    from surrogate.data import load_cases
 
     return load_cases(dataset)[1]
 
@@ -183,8 +183,6 @@ def run_evaluate(model_path, dataset, json_path=None, out_dir=None, record: bool
     if record:
         from rev2dike.provenance import ROOT
 
-        from surrogate.train import plot_parity
-
         fig = ROOT / "docs" / "figures" / f"surrogate-evaluate_{Path(model_path).stem}_{Path(dataset).stem}.png"
         fig.parent.mkdir(parents=True, exist_ok=True)
         arts.append(str(plot_parity(res, fig)))
@@ -206,3 +204,34 @@ def run_evaluate(model_path, dataset, json_path=None, out_dir=None, record: bool
 
         print(f"recorded in {record_row('validate', result, command or f'rev2dike surrogate evaluate {model_path} {dataset}')}")
     return result
+
+
+def plot_parity(res: dict, png: Path) -> Path:
+    """Held-out parity of S_r(s), s(S_r), p* and chi (scored points) for the surrogate and the scaling baseline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pred = res["predictions"]
+    sc, ok = pred["score"], pred["chi_ok"]
+    fig, ax = plt.subplots(1, 4, figsize=(16, 4))
+    for a, (key, lab) in zip(ax, (("S", "S_r(s)"), ("x", "s D50/gamma"), ("p", "p_cap D50/gamma"), ("chi", "chi"))):
+        m = ok if key == "chi" else sc
+        t, y = pred["data"][key][m], pred["surrogate"][key][m]
+        if not t.size:
+            a.set(title=f"{lab}: no scored point"); continue
+        a.plot(t, y, ".", ms=4, label="surrogate")
+        if key in pred["scaling"]:
+            a.plot(t, pred["scaling"][key][m], "x", ms=4, alpha=0.6, label="scaling baseline")
+        lo, hi = float(min(t.min(), y.min())), float(max(t.max(), y.max()))
+        a.plot([lo, hi], [lo, hi], "k-", lw=0.8)
+        a.set(xlabel=f"REV data {lab}", ylabel=f"model {lab}", title=f"held-out parity: {lab}")
+        if key == "x":
+            a.set(xscale="symlog", yscale="symlog")
+            a.set_xscale("symlog", linthresh=0.05); a.set_yscale("symlog", linthresh=0.05)
+    ax[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=80)
+    plt.close(fig)
+    return png

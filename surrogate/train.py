@@ -27,95 +27,9 @@ import torch
 
 from rev2dike.errors import InputError, require
 from surrogate import model as M
+from surrogate.data import CHI_MIN_X, CaseData, cleaning_summary, load_cases  # noqa: F401 (re-exported)
 
 log = logging.getLogger("rev2dike.surrogate")
-
-
-@dataclass
-class CaseData:
-    id: str
-    x: np.ndarray          # s D50 / gamma
-    S: np.ndarray
-    d: np.ndarray          # +1 wetting, -1 drying
-    p: np.ndarray          # p_cap D50 / gamma
-    chi: np.ndarray
-    porosity: np.ndarray
-    theta_d: float
-    theta_w: float
-    seg: np.ndarray        # segment index of each point (0 = first leg)
-    chi_ok: np.ndarray | None = None   # where the chi target is used (|x| large enough for chi = p*/x, see CHI_MIN_X)
-    score: np.ndarray | None = None    # where the point is trained on / scored (split by path segment: some legs only)
-    chi_raw: np.ndarray | None = None  # chi as recorded (before clipping to [0, 1])
-    rest: np.ndarray | None = None     # states at rest (the dataset's at_rest; all True without that evidence)
-
-    def __post_init__(self):
-        n = self.x.size
-        if self.rest is None:
-            self.rest = np.ones(n, bool)
-        if self.score is None:
-            self.score = self.rest.copy()   # a state not at rest stays in the path history, but is not a target
-        if self.chi_raw is None:
-            self.chi_raw = self.chi.copy()
-        if self.chi_ok is None:
-            self.chi_ok = np.isfinite(self.chi_raw) & (np.abs(self.x) >= CHI_MIN_X)
-            self.chi = np.where(self.chi_ok, np.clip(np.nan_to_num(self.chi_raw), 0.0, 1.0), 0.0)
-
-    def legs(self, keep) -> "CaseData":
-        """The path truncated after the last leg in ``keep`` (legs are segment indices), scored on ``keep`` only."""
-        keep = np.asarray(sorted(keep))
-        n = int(np.flatnonzero(self.seg <= keep.max())[-1]) + 1
-        return CaseData(self.id, self.x[:n], self.S[:n], self.d[:n], self.p[:n], self.chi[:n], self.porosity[:n],
-                        self.theta_d, self.theta_w, self.seg[:n], self.chi_ok[:n],
-                        np.isin(self.seg[:n], keep) & self.rest[:n], self.chi_raw[:n], self.rest[:n])
-
-
-# Target cleaning (docs/surrogate.md "Real REV data"): chi = p_cap / s (Eq. 5.18) is ill-conditioned where the
-# measured suction is near zero (noisy, not-at-rest REV states give chi of +-50 there), so chi targets are used only
-# where |s D50/gamma| >= CHI_MIN_X, and there clipped to [0, 1] (the head's range: 0 <= chi <= 1 is built in).
-# Suction is kept as measured, negative values included (l = asinh(x / X_REF) is defined there); p_cap as measured.
-CHI_MIN_X = 0.1
-
-
-def load_cases(path: str | Path, all_states: bool = False) -> tuple[list[CaseData], str]:
-    """All ok hydraulic cases of a dataset (validated first) and the content hash of those cases. Only the states
-    at rest are targets (``CaseData.score``; the others stay in the path as history) unless ``all_states``; files
-    without at-rest evidence count every state as at rest."""
-    from rev_sim.dataset import open_dataset, require_valid
-
-    require_valid(path)
-    out = []
-    with open_dataset(path) as ds:
-        ids = ds.case_ids()
-        for cid in ids:
-            r = ds.read_case(cid)
-            seg = np.zeros(len(r), np.int64)
-            for j, sl in enumerate(r.segments()):
-                seg[sl] = j
-            out.append(CaseData(cid, r.s_star.astype(np.float64), r.S_r.astype(np.float64),
-                                r.direction.astype(np.int64), r.p_cap_star.astype(np.float64),
-                                r.chi.astype(np.float64), r.porosity.astype(np.float64),
-                                float(r.theta_drying), float(r.theta_wetting), seg,
-                                rest=np.ones(len(r), bool) if all_states else r.rest_mask()))
-        h = ds.content_hash(ids)
-    return out, h
-
-
-def cleaning_summary(cases: list[CaseData]) -> dict:
-    """What the target cleaning did, and how far the data are from a monotone retention (for the card)."""
-    n = sum(c.x.size for c in cases)
-    raw = np.concatenate([c.chi_raw for c in cases]); ok = np.concatenate([c.chi_ok for c in cases])
-    x = np.concatenate([c.x for c in cases])
-    wrong = tot = 0
-    for c in cases:  # increments along a leg where S_r and s move the same way (dS_r/ds > 0: not a retention curve)
-        for j in np.unique(c.seg):
-            k = np.flatnonzero(c.seg == j)
-            if k.size > 1:
-                dS, dx = np.diff(c.S[k]), np.diff(c.x[k])
-                wrong += int(np.sum(dS * dx > 0)); tot += int(np.sum(dS * dx != 0))
-    return {"points": int(n), "chi_min_abs_x": CHI_MIN_X, "chi_dropped_small_suction": int(np.sum(~ok)),
-            "chi_clipped_to_0_1": int(np.sum(ok & ((raw < 0) | (raw > 1)))),
-            "negative_suction_points": int(np.sum(x < 0)),
-            "increments_with_dSr_ds_positive": wrong, "increments": tot}
 
 
 SPLITS = ("auto", "case", "segment")
@@ -485,6 +399,8 @@ def write_report(model, out: Path, tr, va, te, hists, report_dir=None) -> list[P
     fig.tight_layout()
     p = out.with_name(out.stem + ".loss.png"); fig.savefig(p, dpi=80); plt.close(fig); paths.append(p)
     res = evaluate_cases(model, te)
+    from surrogate.evaluate import plot_parity
+
     p = plot_parity(res, out.with_name(out.stem + ".parity.png")); paths.append(p)
     p = out.with_name(out.stem + ".loops.png"); plot_loops(model, te + va[:1], p); paths.append(p)
     sh = getattr(model, "strength_head", None)
@@ -501,37 +417,6 @@ def write_report(model, out: Path, tr, va, te, hists, report_dir=None) -> list[P
                              "figures": [str(q.name) for q in paths]}, indent=2))
     paths.append(p)
     return paths
-
-
-def plot_parity(res: dict, png: Path) -> Path:
-    """Held-out parity of S_r(s), s(S_r), p* and chi (scored points) for the surrogate and the scaling baseline."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    pred = res["predictions"]
-    sc, ok = pred["score"], pred["chi_ok"]
-    fig, ax = plt.subplots(1, 4, figsize=(16, 4))
-    for a, (key, lab) in zip(ax, (("S", "S_r(s)"), ("x", "s D50/gamma"), ("p", "p_cap D50/gamma"), ("chi", "chi"))):
-        m = ok if key == "chi" else sc
-        t, y = pred["data"][key][m], pred["surrogate"][key][m]
-        if not t.size:
-            a.set(title=f"{lab}: no scored point"); continue
-        a.plot(t, y, ".", ms=4, label="surrogate")
-        if key in pred["scaling"]:
-            a.plot(t, pred["scaling"][key][m], "x", ms=4, alpha=0.6, label="scaling baseline")
-        lo, hi = float(min(t.min(), y.min())), float(max(t.max(), y.max()))
-        a.plot([lo, hi], [lo, hi], "k-", lw=0.8)
-        a.set(xlabel=f"REV data {lab}", ylabel=f"model {lab}", title=f"held-out parity: {lab}")
-        if key == "x":
-            a.set(xscale="symlog", yscale="symlog")
-            a.set_xscale("symlog", linthresh=0.05); a.set_yscale("symlog", linthresh=0.05)
-    ax[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(png, dpi=80)
-    plt.close(fig)
-    return png
 
 
 def plot_loops(model, cases, png: Path) -> Path:

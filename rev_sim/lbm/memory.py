@@ -22,7 +22,7 @@ refill transient    clone of solid 4 + f^eq 19 b + g^eq b Q_g  while ``set_solid
 
 ``b`` is the bytes per stored population: 4 for ``storage="float32"``, 2 for ``"float16"``
 (:data:`rev_sim.lbm.codegen.STORAGE_BYTES`). With float16 ``set_solids(conserve_water=True)`` decodes g
-into a float32 copy while :func:`rev_sim.processes.restore_volume` runs (after the refill arrays are freed), so the
+into a float32 copy while :func:`rev_sim.lbm.phase_shift.restore_volume` runs (after the refill arrays are freed), so the
 transient is the larger of the two.
 
 ``boundary_fraction`` is the fraction of nodes that are solid nodes with a fluid neighbour (the wetting list);

@@ -218,7 +218,7 @@ class PhaseFieldLBM:
         whose count does not change). Nodes uncovered by a solid get phi and p from their fluid neighbours and
         equilibrium populations (``refill``); nodes newly covered are excluded with the phi they held. Both change
         sum(phi). With ``conserve_water`` the water volume before the move is restored by an interface shift of
-        phi and of the phase populations near the grains that moved (:func:`rev_sim.processes.restore_volume`,
+        phi and of the phase populations near the grains that moved (:func:`rev_sim.lbm.phase_shift.restore_volume`,
         global when no interface is near them); otherwise the
         water-volume reference of :meth:`check_stability` is reset here. Returns ``{"volume_before",
         "volume_moved", "volume_after", "swept"}`` (lu^3; ``swept`` = volume_before - volume_moved, the net water
@@ -255,7 +255,7 @@ class PhaseFieldLBM:
         v_moved = self.water_volume()
         v_after = v_moved
         if conserve_water and abs(v_moved - v_before) > 0.0:
-            from rev_sim.processes import restore_volume
+            from rev_sim.lbm.phase_shift import restore_volume
 
             near = None
             if c_old is not None:
@@ -274,7 +274,7 @@ class PhaseFieldLBM:
     def populations_float32(self, which: str = "fg"):
         """Context manager: inside it ``f`` and/or ``g`` (``which``: "f", "g" or "fg") are float32 arrays of the
         decoded populations (for code that edits them with float32 kernels, e.g.
-        :func:`rev_sim.processes.restore_volume`, which edits g); on exit they are encoded back into the stored
+        :func:`rev_sim.lbm.phase_shift.restore_volume`, which edits g); on exit they are encoded back into the stored
         arrays (one rounding per population). A no-op for ``storage="float32"``."""
         import contextlib
 
