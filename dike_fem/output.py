@@ -400,7 +400,7 @@ def plot_fos_history(rows, path, levels_t, levels, rain_t=None, rain=None, crest
     k = int(np.argmin(fos)) if fos.size else None
     if k is not None:
         ax.annotate(f"min {fos[k]:.3f} at {t[k] / scale:.1f} {unit}", (t[k] / scale, fos[k]),
-                    textcoords="offset points", xytext=(8, -14), fontsize=8)
+                    textcoords="offset points", xytext=(8, 6), fontsize=8)
     for side, col in zip(sides or (), ("tab:orange", "tab:green")):
         pts = [(r["t"], r[f"fos_{side}"]) for r in rows if r.get(f"fos_{side}") is not None]
         if pts:
