@@ -97,7 +97,10 @@ def _add_case_commands(sub, kind: str) -> None:
 
     cases = cases_of(kind)
     if kind == "validate":
-        sub.add_argument("--all", action="store_true", help="run every case that fits the size (CI cases for --size ci)")
+        sub.add_argument("--all", action="store_true",
+                         help="run the cases of the size: for --size ci the fast CI subset (with --full every ci case)")
+        sub.add_argument("--full", action="store_true",
+                         help="with --all --size ci: every case, not only the CI subset (make validate-full, ~1 h on 2 cores)")
         sub.add_argument("--size", default="ci", help="size of --all runs (default ci)")
         sub.add_argument("--json", metavar="FILE", help="write all results as a JSON list")
         sub.add_argument("--out", metavar="DIR", default="results/validate", help="plots and files (default results/validate)")
@@ -176,7 +179,7 @@ def _run_cases(args, kind: str, argv: list[str]) -> int:
             record_row(kind, res, "rev2dike " + " ".join(a for a in argv if a != "--record"))
     else:
         todo = [c for c in cases_of(kind).values()
-                if args.size in c.sizes and (c.in_ci or args.size != "ci")]
+                if args.size in c.sizes and (c.in_ci or args.size != "ci" or args.full)]
         if not todo:
             raise InputError("--size", args.size, "a size that some case declares (ci, paper)")
         from rev2dike.progress import progress

@@ -277,14 +277,17 @@ CASES: list[Case] = [
     Case("triplet-cycle", "validate", "rev_sim.rev_cases:triplet_cycle",
          "equilateral triplet, condensation then evaporation: force jumps at merging (+29.9%) and splitting "
          "(-30.88%)", sizes=("ci", "paper"),
-         options=(Option("gaps", str, "0.1", "comma-separated gaps between the grains in mm (thesis: 0.1,0.2,0.3)"),)),
+         options=(Option("gaps", str, "0.1", "comma-separated gaps between the grains in mm (thesis: 0.1,0.2,0.3)"),),
+         in_ci=False),  # make validate-full (issue #22: CI runs a fast subset); ~190 s; tests/test_scene_coupling.py, test_rev_example.py
     Case("quadruplet-cycle", "validate", "rev_sim.rev_cases:quadruplet_cycle",
          "regular tetrahedron, condensation then evaporation: force jumps +58% (merge), -52% (split)",
-         sizes=("ci", "paper"),   # ci: ~100 s of CPU on 2 cores (docs/rev.md)
-         options=(Option("gaps", str, "0.1", "comma-separated gaps between the grains in mm"),)),
+         sizes=("ci", "paper"),
+         options=(Option("gaps", str, "0.1", "comma-separated gaps between the grains in mm"),),
+         in_ci=False),  # make validate-full (issue #22: CI runs a fast subset); ~210 s
     Case("sandcastle", "validate", "rev_sim.rev_cases:sandcastle",
          "the same packing collapses when dry and stands when wet after the mould's walls are removed (sec. 5.4)",
-         sizes=("ci", "paper")),
+         sizes=("ci", "paper"),
+         in_ci=False),  # make validate-full (issue #22: CI runs a fast subset); ~160 s; tests/test_coupling_sandcastle.py
     Case("rev-step", "bench", "rev_sim.rev_cases:bench_rev_step",
          "coupled REV step (LBM + DEM + force exchange + mask rebuild) per second and the share of each part",
          sizes=("ci", "paper"),

@@ -403,7 +403,8 @@ CASES: list[Case] = [
                   Option("lbm_saturations", str, "", "S_r of the LBM-coupled tests, comma-separated (dry added; "
                                                      "default 0.3,0.6,0.9 ci, 0.25,0.45,0.7,0.9 paper)"),
                   Option("lbm_theta", float, 25.0, "grain contact angle of the LBM-coupled tests (degrees)"),
-                  Option("nodes_per_d50", float, 0.0, "LBM resolution (0: 10 ci, 14 paper)"))),
+                  Option("nodes_per_d50", float, 0.0, "LBM resolution (0: 10 ci, 14 paper)")),
+         in_ci=False),  # make validate-full (issue #22: CI runs a fast subset); ~880 s with the LBM part; tests/test_triaxial_wet.py, test_triaxial_lbm.py
     Case("triaxial-lbm", "bench", "rev_sim.triaxial_cases:bench_triaxial_lbm",
          "time of one LBM-coupled wet triaxial test (ci 60 grains, paper the 3,750-grain thesis REV) and the "
          "share of LBM, mask moves, forces, measures, DEM",

@@ -613,7 +613,8 @@ def _plot_triplet(ctx, runs, R, dx, cfg):
 
 CASES: list[Case] = [
     Case("young-laplace", "validate", "rev_sim.lbm.capillary_cases:young_laplace",
-         "Young-Laplace bridge solver vs virtual work, Eq. 1.8 integration, zero-gap limit, Willett/Pitois, rupture"),
+         "Young-Laplace bridge solver vs virtual work, Eq. 1.8 integration, zero-gap limit, Willett/Pitois, rupture",
+         in_ci=False),  # make validate-full (issue #22: CI runs a fast subset); ~220 s; tests/test_theory_young_laplace.py, test_theory_table.py
     Case("doublet", "validate", "rev_sim.lbm.capillary_cases:doublet",
          "LBM capillary bridge between two grains: force and H vs gap (thesis 4.7.1) vs Young-Laplace",
          options=(Option("R_lu", float, 0.0, "grain radius in lattice units (0: the size's default)"),
