@@ -15,7 +15,7 @@ The same run from the command line: ``rev2dike rev run examples/scenes/triplet.t
 from __future__ import annotations
 
 import argparse
-import re
+import tomllib
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -32,12 +32,15 @@ def main(argv=None) -> int:
     import numpy as np
 
     from rev_sim.engine import run_scene
-    from rev_sim.scene import parse_scene
+    from rev_sim.scene import scene_from_dict
 
-    text = Path(a.scene).read_text()
+    d = tomllib.loads(Path(a.scene).read_text())   # the scene file's tables, edited as a dict
     if a.relax > 0:   # shorter relaxations: every steps / relax_steps value of the scene
-        text = re.sub(r"^(steps|relax_steps)\s*=\s*\d+", rf"\1 = {a.relax}", text, flags=re.M)
-    scene = parse_scene(text, Path(a.scene).parent)
+        for t in [d.get("lbm", {}), *d.get("process", [])]:
+            for key in ("steps", "relax_steps"):
+                if key in t:
+                    t[key] = a.relax
+    scene = scene_from_dict(d, Path(a.scene).parent)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     res = run_scene(scene, out=out / "triplet.h5", device=a.device, overwrite=True)

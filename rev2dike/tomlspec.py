@@ -266,3 +266,54 @@ def csv_rows(path, field: str, ncols: int, what: str) -> list[list[float]]:
         rows.append(row)
     require(len(rows) > 0, field, _short(path), what, "no rows")
     return rows
+
+
+# ----------------------------------------------------------------------------------------------- writer
+
+def _toml_value(v) -> str:
+    import numpy as np
+
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        require(math.isfinite(x), "toml", x, "a finite number")
+        s = repr(x)
+        return s if ("." in s or "e" in s) else s + ".0"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise InputError("toml", type(v).__name__, "str, bool, int, float or a list of them")
+
+
+def dumps(d: dict) -> str:
+    """TOML text of a scene or campaign dict: top-level tables, nested tables (e.g. ``materials.NAME``) and arrays
+    of tables (``process``). Floats are written with ``repr``, so parsing gives the same numbers back."""
+    out: list[str] = []
+
+    def table(path: str, t: dict) -> None:
+        scal = {k: v for k, v in t.items() if not isinstance(v, dict)}
+        sub = {k: v for k, v in t.items() if isinstance(v, dict)}
+        if scal or not sub:
+            out.append(f"[{path}]")
+            for k, v in scal.items():
+                out.append(f"{k} = {_toml_value(v)}")
+            out.append("")
+        for k, v in sub.items():
+            table(f"{path}.{k}", v)
+
+    for k, v in d.items():
+        if isinstance(v, dict):
+            table(k, v)
+        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for x in v:
+                out.append(f"[[{k}]]")
+                for kk, vv in x.items():
+                    out.append(f"{kk} = {_toml_value(vv)}")
+                out.append("")
+        else:
+            raise InputError(f"scene.{k}", v, "a table or an array of tables at the top level")
+    return "\n".join(out)

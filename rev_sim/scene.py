@@ -385,6 +385,14 @@ def parse_scene(text: str, base_dir: str | Path = ".") -> Scene:
     return s
 
 
+def scene_from_dict(d: dict, base_dir: str | Path = ".") -> Scene:
+    """A scene from a dict of the scene file's tables (e.g. ``tomllib.load`` of a scene file, then edited): written
+    to TOML text (:func:`rev2dike.tomlspec.dumps`, floats exact) and parsed by :func:`parse_scene`, so it is
+    validated the same way and keeps that text as its provenance."""
+    require(isinstance(d, dict), "scene", type(d).__name__, "a dict of the scene file's tables")
+    return parse_scene(T.dumps(d), base_dir)
+
+
 def load_scene(path: str | Path) -> Scene:
     p = Path(path)
     return parse_scene(T.read_text(p, "scene", "an existing UTF-8 TOML file"), p.parent)

@@ -125,3 +125,23 @@ def test_bad_toml():
     with pytest.raises(InputError) as e:
         parse_scene("[scene\nname=")
     assert e.value.field == "scene"
+
+
+def test_scene_from_dict_equals_the_file_and_validates_the_same():
+    """A scene edited as a dict (issue #22: instead of editing TOML text with a regex) parses to the same scene as
+    its file, keeps canonical TOML text, and a bad value is refused with its field named."""
+    import tomllib
+
+    from rev2dike.errors import InputError
+    from rev_sim.scene import load_scene, scene_from_dict
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "triplet.toml"
+    d = tomllib.loads(path.read_text())
+    a, b = load_scene(path), scene_from_dict(d, path.parent)
+    assert np.array_equal(a.centres, b.centres) and np.array_equal(a.radii, b.radii) and a.processes == b.processes
+    assert tomllib.loads(b.text) == d
+    d["domain"]["dx"] = -1.0
+    with pytest.raises(InputError, match="domain.dx"):
+        scene_from_dict(d, path.parent)
+    with pytest.raises(InputError, match="scene"):
+        scene_from_dict("not a dict")
