@@ -34,7 +34,7 @@ from torch import nn
 from rev2dike.errors import InputError, require
 from surrogate import model as M
 
-log = logging.getLogger("rev2dike.surrogate")
+log = logging.getLogger(__name__)
 
 PHI_LO, PHI_HI = 10.0, 60.0  # degrees: the range the head can represent
 GAMMA_DEFAULT = 0.072        # N/m: triaxial records carry no surface tension (water at 20 C)

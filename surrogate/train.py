@@ -29,7 +29,7 @@ from rev2dike.errors import InputError, require
 from surrogate import model as M
 from surrogate.data import CHI_MIN_X, CaseData, cleaning_summary, load_cases  # noqa: F401 (re-exported)
 
-log = logging.getLogger("rev2dike.surrogate")
+log = logging.getLogger(__name__)
 
 
 SPLITS = ("auto", "case", "segment")

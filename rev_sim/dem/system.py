@@ -19,7 +19,7 @@ import numpy as np
 from rev2dike.errors import InputError, InstabilityError, require
 from rev_sim.dem.params import WALL_NAMES, Domain, Material
 
-log = logging.getLogger("rev2dike.dem")
+log = logging.getLogger(__name__)
 
 
 _WP = None
