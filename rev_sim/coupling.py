@@ -163,7 +163,17 @@ class DEMDriver:
 
 
 class Coupler(DEMDriver):
-    """Sequential LBM-DEM coupling of a scene on a built :class:`PhaseFieldLBM` ``sim`` (see the module doc)."""
+    """Sequential LBM-DEM coupling of a scene on a built :class:`PhaseFieldLBM` ``sim`` (see the module doc).
+
+    ``device_path`` (default True; issue #20): the cycle runs on the device with one read back per cycle
+    (:meth:`_cycle_device`: forces and torques by :class:`rev_sim.lbm.forces.DeviceForces` into the DEM's arrays,
+    the grain centres and the move checks by kernels, the mask, refill and water restore by
+    :meth:`PhaseFieldLBM.move_grains`); False: the host path (:meth:`_cycle_host`, numpy between the parts), kept as
+    the reference (``tests/test_coupling_device_path.py`` runs both). ``sync_timers``: wait for the device at the
+    end of each timed part so the time shares are those of the parts (no data moves; off: only launch times)."""
+
+    device_path: bool = True
+    sync_timers: bool = True
 
     def __init__(self, scene, units, sim, device: str = "cpu"):
         self.ratio = check_step_ratio(scene, units)
@@ -173,8 +183,36 @@ class Coupler(DEMDriver):
         self.cycles = 0
         self.drift_per_cycle: list[float] = []
         self.shift_per_cycle: list[float] = []
-        self.forces = np.zeros((len(scene.radii), 3))
-        self.torques = np.zeros((len(scene.radii), 3))
+        self._forces_h = np.zeros((len(scene.radii), 3))
+        self._torques_h = np.zeros((len(scene.radii), 3))
+        self._dev = None   # device-path buffers, built on the first device cycle
+
+    # forces / torques (N, N m) of the last cycle as numpy: read from the device on demand on the device path
+    @property
+    def forces(self) -> np.ndarray:
+        if self._dev is not None and self._dev["stale"]:
+            self._read_forces()
+        return self._forces_h
+
+    @forces.setter
+    def forces(self, v) -> None:
+        self._forces_h = v
+
+    @property
+    def torques(self) -> np.ndarray:
+        if self._dev is not None and self._dev["stale"]:
+            self._read_forces()
+        return self._torques_h
+
+    @torques.setter
+    def torques(self, v) -> None:
+        self._torques_h = v
+
+    def _read_forces(self) -> None:
+        d = self._dev
+        self._forces_h = d["forces"].force.numpy().copy()
+        self._torques_h = d["forces"].torque.numpy().copy()
+        d["stale"] = False
 
     def _forces(self) -> np.ndarray:
         from rev_sim.lbm.forces import solver_forces
@@ -190,7 +228,99 @@ class Coupler(DEMDriver):
     def cycle(self) -> dict:
         """One coupling cycle; returns {"shift_vox", "drift", "swept"} (largest grain move in voxels, relative
         water-volume change over the cycle, water the move swept in lu^3)."""
+        return self._cycle_device() if self.device_path else self._cycle_host()
+
+    def _sync(self) -> None:
+        if self.sync_timers:
+            self.sim.wp.synchronize_device(self.sim.device)
+
+    def _device_setup(self) -> dict:
+        from rev_sim.lbm.forces import DeviceForces
+
+        wp, sim, sc = self.sim.wp, self.sim, self.scene
+        n, dev = sim.n_grains, sim.device
+        self._dev = {"forces": DeviceForces(sim, float(self.units.C_F), float(self.units.C_L)),
+                     "x_before": wp.zeros(n, dtype=wp.vec3d, device=dev),
+                     "centres": wp.zeros(n, dtype=wp.vec3, device=dev),
+                     "size": wp.vec3d(*[float(v) for v in sc.size]),
+                     "lim": wp.float64(4.0 * max(sim.shape)), "stale": False}
+        return self._dev
+
+    def _cycle_device(self) -> dict:
+        """The cycle on the device: the same steps as :meth:`_cycle_host`, one read back (the report of
+        :meth:`PhaseFieldLBM.move_grains`, which carries this cycle's checks too). The DEM's own neighbour-list
+        checks (:meth:`rev_sim.dem.system.DEMSystem.step`) are the only other reads."""
         sc, sim = self.scene, self.sim
+        wp, KH = sim.wp, sim.KH
+        d = self._dev or self._device_setup()
+        dev = sim.device
+        rep = sim.report_buffer()
+        C = sim.REP_CALLER                       # C .. C+3: sums before the cycle; C+4: max |d|, +5 out, +6 non-finite
+        sim.fluid_sums(rep, C)
+        t = time.perf_counter()
+        sim.step(self.ratio["n_lbm"])
+        sim.wp.synchronize_device(sim.device)  # GPU launches are asynchronous: charge their time to the LBM
+        self.timers["lbm"] += time.perf_counter() - t
+        t = time.perf_counter()
+        d["forces"].compute()
+        d["stale"] = True
+        self.dem.set_external_forces(d["forces"].force, d["forces"].torque)
+        self._sync()
+        self.timers["forces"] += time.perf_counter() - t
+        t = time.perf_counter()
+        wp.copy(d["x_before"], self.dem.x)
+        self.dem.step(int(self.ratio["n_dem"]))
+        self._sync()
+        self.timers["dem"] += time.perf_counter() - t
+        t = time.perf_counter()
+        rep[C + 4:C + 7].zero_()
+        wp.launch(KH.grain_moves, dim=sim.n_grains,
+                  inputs=[self.dem.x, d["x_before"], self.dem.v, self.dem.r_d, d["size"], int(bool(sc.periodic)), rep,
+                          C + 4], device=dev)
+        wp.copy(d["centres"], sim.centres)
+        wp.launch(KH.centres_from_positions, dim=sim.n_grains, inputs=[self.dem.x, wp.float64(sc.dx), d["lim"],
+                                                                       d["centres"]], device=dev)
+        rep_ = sim.move_grains(d["centres"], conserve_water=True)
+        self.timers["mask"] += time.perf_counter() - t
+        r = rep_["report"]
+        if r[C + 6] > 0:
+            self.dem._check_finite()           # raises the host path's InstabilityError
+            raise InstabilityError("grain position", "DEM", sim.time, "NaN or infinite grain position")
+        shift = float(r[C + 4]) / sc.dx
+        self._check_move(shift, self.dem.positions() - d["x_before"].numpy() if shift > 2 * sc.coupling["max_shift"]
+                         else None, self.dem.positions() if r[C + 5] > 0 else None)
+        v0 = float(r[C + 2])
+        v1 = rep_["volume_after"]
+        drift = (v1 - v0) / v0 if v0 > 0 else 0.0
+        self.cycles += 1
+        self.drift_per_cycle.append(drift)
+        self.shift_per_cycle.append(shift)
+        return {"shift_vox": shift, "drift": drift, "swept": rep_["swept"]}
+
+    def _check_move(self, shift: float, d, x) -> None:
+        """The stops of a cycle: a move beyond 2 coupling.max_shift (``d``: the moves, m, when it is), a grain
+        outside the box (``x``: the positions, m, when one is)."""
+        sc, sim = self.scene, self.sim
+        lim = sc.coupling["max_shift"]
+        if shift > 2 * lim and not sc.coupling["allow_large_shift"]:
+            if sc.periodic:
+                d -= sc.size * np.round(d / sc.size)
+            g = int(np.argmax(np.linalg.norm(d, axis=1)))
+            raise InstabilityError("grain displacement per cycle", f"grain {g}", sim.time,
+                                   f"{shift:.3g} voxel in one cycle > 2 coupling.max_shift = {2 * lim:g}: lower "
+                                   f"coupling.n_ratio (T_cycle = {self.ratio['T_cycle']:.3g} s)")
+        if x is not None and not sc.periodic:
+            r = self.dem.radii[:, None]
+            out = (x - r < -1e-12) | (x + r > sc.size[None] + 1e-12)
+            if out.any():
+                g = int(np.argmax(out.any(axis=1)))
+                raise InstabilityError("grain left the lattice", f"grain {g} at {x[g].tolist()} m", sim.time,
+                                       "the box scene's lattice must contain every grain: enlarge domain.size")
+
+    def _cycle_host(self) -> dict:
+        """The cycle with numpy between the parts (the reference of the device path)."""
+        sc, sim = self.scene, self.sim
+        self._dev = None
         v0 = sim.water_volume()
         t = time.perf_counter()
         sim.step(self.ratio["n_lbm"])

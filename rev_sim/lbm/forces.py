@@ -211,9 +211,28 @@ def _build():
                 for c in range(3):
                     wp.atomic_add(mom, o, 3 * a + c, rr[a] * (wp.float64(vp[c]) + wp.float64(vg[c])))
 
+    @wp.kernel
+    def centres_f64(c: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3d)):
+        g = wp.tid()
+        v = c[g]
+        out[g] = wp.vec3d(wp.float64(v[0]), wp.float64(v[1]), wp.float64(v[2]))
+
+    @wp.kernel
+    def forces_si(fp: wp.array2d(dtype=wp.float64), fg: wp.array2d(dtype=wp.float64),
+                  mom: wp.array2d(dtype=wp.float64), C_F: wp.float64, C_FL: wp.float64,
+                  force: wp.array(dtype=wp.vec3d), torque: wp.array(dtype=wp.vec3d)):
+        """F = F_p C_F + F_gamma C_F (N) and T_i = eps_ijk M_jk C_F C_L (N m) per grain, the host path's
+        ``to_si`` and ``rev_sim.coupling.capillary_torques`` in the same float64 operations, into the DEM's arrays."""
+        o = wp.tid()
+        force[o] = wp.vec3d(fp[o, 0] * C_F + fg[o, 0] * C_F, fp[o, 1] * C_F + fg[o, 1] * C_F,
+                            fp[o, 2] * C_F + fg[o, 2] * C_F)
+        torque[o] = wp.vec3d(mom[o, 5] * C_FL - mom[o, 7] * C_FL, mom[o, 6] * C_FL - mom[o, 2] * C_FL,
+                             mom[o, 1] * C_FL - mom[o, 3] * C_FL)
+
     class K:
         pass
 
+    K.centres_f64, K.forces_si = centres_f64, forces_si
     K.owner_from_solid = owner_from_solid
     K.shell_count = shell_count
     K.shell_owner = shell_owner
@@ -346,3 +365,56 @@ def solver_forces(sim, *, layer: int = 0, tension: str = "delta", p_ref: float =
     prm = sim.params
     return capillary_forces(sim.phi, sim.p, sim.solid, sim.centres, sim.radii, prm.gamma, prm.W, layer=layer,
                             tension=tension, p_ref=p_ref, device=sim.device)
+
+
+class DeviceForces:
+    """The coupler's per-cycle capillary force and torque on every grain, on the device (issue #20): the kernels of
+    :func:`capillary_forces` (``layer = 0``, ``tension = "delta"``, ``p_ref``) into buffers kept between calls, then
+    the conversion to N and N m into Warp ``vec3d`` arrays the DEM takes directly
+    (:meth:`rev_sim.dem.system.DEMSystem.set_external_forces`), with no read back. Same values as
+    ``solver_forces(sim).to_si(units)`` and ``capillary_torques(M)`` (same kernels, same float64 operations; on cpu
+    the atomic adds run in the same order, so bit for bit).
+
+    ``force``, ``torque``: the vec3d results; :meth:`grain_forces` reads a :class:`GrainForces` back on demand."""
+
+    def __init__(self, sim, C_F: float, C_L: float, p_ref: float = 0.0):
+        from rev2dike.provenance import init_warp
+
+        wp = init_warp()
+        self.wp, self.sim, self.K = wp, sim, _build()
+        require(sim.n_grains > 0, "sim.n_grains", sim.n_grains, "a solver with grains")
+        require(math.isfinite(C_F) and C_F > 0 and math.isfinite(C_L) and C_L > 0, "units", (C_F, C_L),
+                "force and length scales > 0")
+        n, dev, shape = sim.n_grains, sim.device, sim.shape
+        self.C_F, self.C_FL, self.p_ref = float(C_F), float(C_F) * float(C_L), float(p_ref)
+        self.owner = wp.zeros(shape, dtype=wp.int32, device=dev)
+        self.fp = wp.zeros((n, 3), dtype=wp.float64, device=dev)
+        self.fg = wp.zeros((n, 3), dtype=wp.float64, device=dev)
+        self.nf = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.ns = wp.zeros(n, dtype=wp.int32, device=dev)
+        self.mom = wp.zeros((n, 9), dtype=wp.float64, device=dev)
+        self.cen = wp.zeros(n, dtype=wp.vec3d, device=dev)
+        self.force = wp.zeros(n, dtype=wp.vec3d, device=dev)
+        self.torque = wp.zeros(n, dtype=wp.vec3d, device=dev)
+
+    def compute(self) -> None:
+        """Launch the force kernels on the solver's current fields (asynchronous)."""
+        wp, K, sim = self.wp, self.K, self.sim
+        dev, shape, n = sim.device, sim.shape, sim.n_grains
+        prm = sim.params
+        gamma, W = float(prm.gamma), float(prm.W)
+        for a in (self.fp, self.fg, self.nf, self.ns, self.mom):
+            a.zero_()
+        wp.launch(K.owner_from_solid, dim=shape, inputs=[sim.solid, n, self.owner], device=dev)
+        wp.launch(K.centres_f64, dim=n, inputs=[sim.centres, self.cen], device=dev)
+        wp.launch(K.face_forces, dim=shape,
+                  inputs=[self.owner, sim.solid, sim.phi, sim.p, self.p_ref, gamma, 12.0 * gamma / W, 1.5 * gamma * W,
+                          1.0 / W, 1, self.fp, self.fg, self.nf, self.ns, self.cen, self.mom], device=dev)
+        wp.launch(K.forces_si, dim=n, inputs=[self.fp, self.fg, self.mom, wp.float64(self.C_F), wp.float64(self.C_FL),
+                                             self.force, self.torque], device=dev)
+
+    def grain_forces(self) -> GrainForces:
+        """The last :meth:`compute` as :class:`GrainForces` in N (reads the device buffers)."""
+        n = self.sim.n_grains
+        return GrainForces(self.fp.numpy() * self.C_F, self.fg.numpy() * self.C_F, self.nf.numpy(), self.ns.numpy(),
+                           0, 0, "delta", "N", [], self.mom.numpy().reshape(n, 3, 3) * self.C_FL, self.p_ref)

@@ -392,3 +392,191 @@ def init_nodes_eq(mask: wp.array3d(dtype=wp.int32), old_solid: wp.array3d(dtype=
         f_all[q, i, j, k] = f_new[q, i, j, k]
     for q in range(g_all.shape[0]):
         g_all[q, i, j, k] = g_new[q, i, j, k]
+
+
+# ---------------------------------------------------------------------- coupled REV step on the device (issue #20)
+# The kernels of PhaseFieldLBM.move_grains (the device path of set_solids) and of the coupler's per-cycle
+# exchange: grain centres from the DEM, the move checks, the covered/uncovered nodes, the refill by node list, and
+# a two-stage float64 reduction that replaces the per-node atomics on one address (one thread per node adding into
+# out[0]: serialised on a GPU). With ``n_threads = 1`` (cpu) the reduction adds the nodes in C order, the order
+# of the single-address atomics of the host path, so its sums are bit-identical there.
+from typing import Any  # noqa: E402
+
+SUM_WIDTH = 4  # sums per reduction row: sum phi (1 - phi), sum band phi (1 - phi), sum phi, grain nodes
+
+
+@wp.kernel
+def fluid_sums(phi: wp.array3d(dtype=wp.float32), solid: wp.array3d(dtype=wp.int32),
+               band: wp.array3d(dtype=wp.float32), use_band: int, n_grains: int, n_threads: int,
+               rep: wp.array(dtype=wp.float64), skip_at: int, partial: wp.array(dtype=wp.float64)):
+    """Thread t adds the nodes t, t + n_threads, ... (coalesced): over fluid nodes sum phi (1 - phi),
+    sum band phi (1 - phi) (``use_band``), sum phi, and the number of grain nodes (0 <= solid < n_grains), into
+    partial[4 t .. 4 t + 3]. Does nothing when ``skip_at >= 0`` and rep[skip_at] != 0 (a finished restore)."""
+    t = wp.tid()
+    if skip_at >= 0:
+        if rep[skip_at] != wp.float64(0.0):
+            return
+    ny = phi.shape[1]
+    nz = phi.shape[2]
+    n = phi.shape[0] * ny * nz
+    s0 = wp.float64(0.0)
+    s1 = wp.float64(0.0)
+    s2 = wp.float64(0.0)
+    s3 = wp.float64(0.0)
+    idx = t
+    while idx < n:
+        i = idx // (ny * nz)
+        j = (idx // nz) % ny
+        k = idx % nz
+        s = solid[i, j, k]
+        if s < 0:
+            ph = wp.float64(phi[i, j, k])
+            s0 = s0 + ph * (wp.float64(1.0) - ph)
+            if use_band != 0:
+                s1 = s1 + wp.float64(band[i, j, k]) * ph * (wp.float64(1.0) - ph)
+            s2 = s2 + ph
+        elif s < n_grains:
+            s3 = s3 + wp.float64(1.0)
+        idx += n_threads
+    partial[4 * t + 0] = s0
+    partial[4 * t + 1] = s1
+    partial[4 * t + 2] = s2
+    partial[4 * t + 3] = s3
+
+
+@wp.kernel
+def sum_rows(src: wp.array(dtype=wp.float64), m: int, dst: wp.array(dtype=wp.float64), off: int,
+             rep: wp.array(dtype=wp.float64), skip_at: int):
+    """Row r: dst[off + 4 r + c] = sum_{s < m} src[4 (r m + s) + c] (in order), c = 0..3; skipped like
+    :func:`fluid_sums`."""
+    r = wp.tid()
+    if skip_at >= 0:
+        if rep[skip_at] != wp.float64(0.0):
+            return
+    for c in range(4):
+        acc = wp.float64(0.0)
+        for s in range(m):
+            acc = acc + src[4 * (r * m + s) + c]
+        dst[off + 4 * r + c] = acc
+
+
+@wp.kernel
+def centres_from_positions(x: wp.array(dtype=wp.vec3d), dx: wp.float64, lim: wp.float64,
+                           out: wp.array(dtype=wp.vec3)):
+    """Grain centres in lu, float32(x / dx) (the host path's ``(x / dx).astype(float32)``). A centre that is not
+    finite or beyond +/- lim lu keeps its previous value (the coupler stops with a diagnosis after the cycle; the
+    mask kernels never see it)."""
+    g = wp.tid()
+    p = x[g]
+    c0 = p[0] / dx
+    c1 = p[1] / dx
+    c2 = p[2] / dx
+    ok = wp.isfinite(c0) and wp.isfinite(c1) and wp.isfinite(c2)
+    if ok:
+        ok = wp.abs(c0) < lim and wp.abs(c1) < lim and wp.abs(c2) < lim
+    if ok:
+        out[g] = wp.vec3(wp.float32(c0), wp.float32(c1), wp.float32(c2))
+
+
+@wp.kernel
+def grain_moves(x: wp.array(dtype=wp.vec3d), x_before: wp.array(dtype=wp.vec3d), v: wp.array(dtype=wp.vec3d),
+                radii: wp.array(dtype=wp.float64), size: wp.vec3d, periodic: int,
+                rep: wp.array(dtype=wp.float64), off: int):
+    """Per grain: the move over the DEM sub-cycle (minimum image when ``periodic``) -> rep[off] = max |d| (m);
+    rep[off + 1] += 1 for a grain outside the box (not periodic); rep[off + 2] += 1 for a non-finite x or v."""
+    g = wp.tid()
+    p = x[g]
+    d = p - x_before[g]
+    if periodic != 0:
+        d = wp.vec3d(d[0] - size[0] * wp.round(d[0] / size[0]), d[1] - size[1] * wp.round(d[1] / size[1]),
+                     d[2] - size[2] * wp.round(d[2] / size[2]))
+    nd = wp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    vv = v[g]
+    fin = wp.isfinite(p[0]) and wp.isfinite(p[1]) and wp.isfinite(p[2])
+    fin = fin and wp.isfinite(vv[0]) and wp.isfinite(vv[1]) and wp.isfinite(vv[2])
+    if not fin:
+        wp.atomic_add(rep, off + 2, wp.float64(1.0))
+        return
+    wp.atomic_max(rep, off, nd)
+    if periodic == 0:
+        r = radii[g]
+        eps = wp.float64(1.0e-12)
+        out = False
+        for a in range(3):
+            if p[a] - r < -eps or p[a] + r > size[a] + eps:
+                out = True
+        if out:
+            wp.atomic_add(rep, off + 1, wp.float64(1.0))
+
+
+@wp.kernel
+def uncovered_list(old_solid: wp.array3d(dtype=wp.int32), solid: wp.array3d(dtype=wp.int32),
+                   count: wp.array(dtype=wp.int32), nodes: wp.array(dtype=wp.vec3i)):
+    """The nodes a moving solid uncovered (solid before, fluid now), listed (C order on cpu)."""
+    i, j, k = wp.tid()
+    if old_solid[i, j, k] < 0 or solid[i, j, k] >= 0:
+        return
+    slot = wp.atomic_add(count, 0, 1)
+    if slot < nodes.shape[0]:
+        nodes[slot] = wp.vec3i(i, j, k)
+
+
+@wp.kernel
+def refill_list(nodes: wp.array(dtype=wp.vec3i), count: wp.array(dtype=wp.int32),
+                old_solid: wp.array3d(dtype=wp.int32), phi: wp.array3d(dtype=wp.float32),
+                p: wp.array3d(dtype=wp.float32), u: wp.array3d(dtype=wp.vec3), phi_s: wp.array3d(dtype=wp.float32),
+                p_s: wp.array3d(dtype=wp.float32), u_s: wp.array3d(dtype=wp.vec3)):
+    """:func:`refill` on the listed nodes (the mean phi and p of the old fluid D3Q19 neighbours, u = 0), and the
+    node's phi, p, u gathered into the list arrays (shape (capacity, 1, 1)) for the equilibrium kernel."""
+    t = wp.tid()
+    if t >= count[0] or t >= nodes.shape[0]:
+        return
+    nd = nodes[t]
+    i = nd[0]
+    j = nd[1]
+    k = nd[2]
+    nx = phi.shape[0]
+    ny = phi.shape[1]
+    nz = phi.shape[2]
+    sp = float(0.0)
+    spp = float(0.0)
+    cnt = float(0.0)
+    for q in range(18):
+        a = wrap(i + _NB[q, 0], nx)
+        b = wrap(j + _NB[q, 1], ny)
+        d = wrap(k + _NB[q, 2], nz)
+        if old_solid[a, b, d] < 0:
+            sp += phi[a, b, d]
+            spp += p[a, b, d]
+            cnt += 1.0
+    if cnt > 0.0:
+        phi[i, j, k] = sp / cnt
+        p[i, j, k] = spp / cnt
+    u[i, j, k] = wp.vec3(0.0)
+    phi_s[t, 0, 0] = phi[i, j, k]
+    p_s[t, 0, 0] = p[i, j, k]
+    u_s[t, 0, 0] = wp.vec3(0.0)
+
+
+@wp.kernel
+def scatter_populations(nodes: wp.array(dtype=wp.vec3i), count: wp.array(dtype=wp.int32),
+                        f_s: wp.array4d(dtype=Any), g_s: wp.array4d(dtype=Any), f: wp.array4d(dtype=Any),
+                        g: wp.array4d(dtype=Any)):
+    """The equilibrium populations of the listed nodes (f_s, g_s: (Q, capacity, 1, 1), the stored dtype) into the
+    lattice's f and g: :func:`init_nodes_eq` by node list."""
+    t = wp.tid()
+    if t >= count[0] or t >= nodes.shape[0]:
+        return
+    nd = nodes[t]
+    for q in range(f.shape[0]):
+        f[q, nd[0], nd[1], nd[2]] = f_s[q, t, 0, 0]
+    for q in range(g.shape[0]):
+        g[q, nd[0], nd[1], nd[2]] = g_s[q, t, 0, 0]
+
+
+@wp.kernel
+def counts_to_report(count: wp.array(dtype=wp.int32), ucount: wp.array(dtype=wp.int32),
+                     rep: wp.array(dtype=wp.float64), off: int):
+    """rep[off] = boundary nodes listed, rep[off + 1] = uncovered nodes listed (for the one read per cycle)."""
+    rep[off] = wp.float64(count[0])
+    rep[off + 1] = wp.float64(ucount[0])

@@ -113,11 +113,134 @@ def _restore_kernels():
             if dx * dx + dy * dy + dz * dz <= rr * rr:
                 band[((ix % nx) + nx) % nx, ((iy % ny) + ny) % ny, ((iz % nz) + nz) % nz] = 1.0
 
+        @wp.kernel
+        def mark_band_moved(band: wp.array3d(dtype=wp.float32), centres: wp.array(dtype=wp.vec3),
+                            centres_old: wp.array(dtype=wp.vec3), radii: wp.array(dtype=wp.float32), reach: float,
+                            half: int):
+            """:func:`mark_band` for the grains that moved (|c - c_old| > 1e-6 lu on an axis, as the host path
+            selects them), all grains in one launch (device path)."""
+            gi, cell = wp.tid()
+            c = centres[gi]
+            co = centres_old[gi]
+            if not (wp.abs(c[0] - co[0]) > 1.0e-6 or wp.abs(c[1] - co[1]) > 1.0e-6 or wp.abs(c[2] - co[2]) > 1.0e-6):
+                return
+            n = 2 * half + 1
+            rr = radii[gi] + reach
+            nx = band.shape[0]
+            ny = band.shape[1]
+            nz = band.shape[2]
+            ix = int(wp.floor(c[0] + 0.5)) + cell // (n * n) - half
+            iy = int(wp.floor(c[1] + 0.5)) + (cell // n) % n - half
+            iz = int(wp.floor(c[2] + 0.5)) + cell % n - half
+            fx = float(nx)
+            fy = float(ny)
+            fz = float(nz)
+            dx = float(ix) - c[0]
+            dy = float(iy) - c[1]
+            dz = float(iz) - c[2]
+            dx = dx - fx * wp.round(dx / fx)
+            dy = dy - fy * wp.round(dy / fy)
+            dz = dz - fz * wp.round(dz / fz)
+            if dx * dx + dy * dy + dz * dz <= rr * rr:
+                band[((ix % nx) + nx) % nx, ((iy % ny) + ny) % ny, ((iz % nz) + nz) % nz] = 1.0
+
+        @wp.func
+        def _next_shift(rep: wp.array(dtype=wp.float64), o: int, rtol: wp.float64, max_sub: int, four_W: wp.float64):
+            """The loop test and the next d_xi of :func:`restore_volume`'s host loop, on the device."""
+            tgt = rep[o + 7]
+            v = rep[o + 5]
+            a = rep[o + 6]
+            n = int(rep[o + 4])
+            tol = rtol * wp.max(wp.abs(tgt), wp.float64(1.0))
+            if wp.abs(tgt - v) > tol and n < max_sub and a > wp.float64(1.0e-9):
+                dxi = (tgt - v) / (four_W * a)
+                dxi = wp.max(wp.float64(-1.0), wp.min(wp.float64(1.0), dxi))
+                rep[o + 1] = wp.float64(wp.float32(four_W * dxi))
+                rep[o + 3] = rep[o + 3] + dxi
+                rep[o + 4] = wp.float64(n + 1)
+            else:
+                rep[o + 0] = wp.float64(1.0)
+
+        @wp.kernel
+        def restore_start(rep: wp.array(dtype=wp.float64), o: int, s_target: int, s_first: int, rtol: wp.float64,
+                          max_sub: int, four_W: wp.float64, use_near: int):
+            """After the first sums (rep[s_first ..]: sum phi (1 - phi), the same on the band, sum phi) and the
+            target (rep[s_target + 2], the volume before the move): the early return, local or global band,
+            the no-interface error (rep[o + 8] = 1) and the first d_xi (control block rep[o ..], see
+            :func:`restore_volume_device`)."""
+            tgt = rep[s_target + 2]
+            v0 = rep[s_first + 2]
+            rep[o + 0] = wp.float64(0.0)
+            rep[o + 1] = wp.float64(0.0)
+            rep[o + 2] = wp.float64(0.0)
+            rep[o + 3] = wp.float64(0.0)
+            rep[o + 4] = wp.float64(0.0)
+            rep[o + 5] = v0
+            rep[o + 7] = tgt
+            rep[o + 8] = wp.float64(0.0)
+            rep[o + 9] = v0
+            a = rep[s_first + 0]
+            rep[o + 6] = a
+            if wp.abs(tgt - v0) <= rtol * wp.max(wp.abs(tgt), wp.float64(1.0)):
+                rep[o + 0] = wp.float64(1.0)
+                return
+            if use_near != 0:
+                a_loc = rep[s_first + 1]
+                if a_loc > wp.float64(1.0e-3):
+                    a = a_loc
+                    rep[o + 2] = wp.float64(1.0)
+            rep[o + 6] = a
+            if a <= wp.float64(1.0e-9):
+                rep[o + 8] = wp.float64(1.0)
+                rep[o + 0] = wp.float64(1.0)
+                return
+            _next_shift(rep, o, rtol, max_sub, four_W)
+
+        @wp.kernel
+        def restore_next(rep: wp.array(dtype=wp.float64), o: int, s_sub: int, rtol: wp.float64, max_sub: int,
+                         four_W: wp.float64):
+            """After a shift and its sums (rep[s_sub ..]): a and v, then the loop test and the next d_xi."""
+            if rep[o + 0] != wp.float64(0.0):
+                return
+            if rep[o + 2] != wp.float64(0.0):
+                rep[o + 6] = rep[s_sub + 1]
+            else:
+                rep[o + 6] = rep[s_sub + 0]
+            rep[o + 5] = rep[s_sub + 2]
+            _next_shift(rep, o, rtol, max_sub, four_W)
+
+        @wp.kernel
+        def shift_with_populations_ctl(phi: wp.array3d(dtype=wp.float32), g: wp.array4d(dtype=wp.float32),
+                                       solid: wp.array3d(dtype=wp.int32), w: wp.array(dtype=wp.float32),
+                                       band: wp.array3d(dtype=wp.float32), rep: wp.array(dtype=wp.float64), o: int):
+            """:func:`shift_with_populations` with c and the band choice read from the control block (nothing when
+            the restore is done); the band is 1 everywhere for a global shift. Nodes whose phi does not change are
+            not written (g + w 0 = g)."""
+            i, j, k = wp.tid()
+            if rep[o + 0] != wp.float64(0.0):
+                return
+            if solid[i, j, k] >= 0:
+                return
+            c = wp.float32(rep[o + 1])
+            b = float(1.0)
+            if rep[o + 2] != wp.float64(0.0):
+                b = band[i, j, k]
+            ph = phi[i, j, k]
+            new = wp.clamp(ph + c * b * ph * (1.0 - ph), 0.0, 1.0)
+            d = new - ph
+            if d == 0.0 and new == ph:
+                return
+            phi[i, j, k] = new
+            for q in range(g.shape[0]):
+                g[q, i, j, k] = g[q, i, j, k] + w[q] * d
+
         class K:
             pass
 
         K.shift_with_populations = shift_with_populations
         K.band_sums, K.mark_band = band_sums, mark_band
+        K.mark_band_moved, K.restore_start, K.restore_next = mark_band_moved, restore_start, restore_next
+        K.shift_with_populations_ctl = shift_with_populations_ctl
         _KR = K
     return _KR
 
@@ -185,3 +308,51 @@ def restore_volume(sim, v_target: float, rtol: float = 1e-6, max_sub: int = 8, n
         a, v = bsums()
     out.update(volume_after=v, dV=v - v0, d_xi=dxi_tot, n_sub=n)
     return out
+
+
+# control block of restore_volume_device in the solver's report buffer (offsets from its start)
+CTL_DONE, CTL_C, CTL_LOCAL, CTL_DXI, CTL_NSUB, CTL_V, CTL_A, CTL_TARGET, CTL_ERR, CTL_V0 = range(10)
+
+
+def restore_volume_device(sim, rep, ctl: int, s_target: int, s_first: int, s_sub: int, use_near: bool,
+                          centres_old, rtol: float = 1e-6, max_sub: int = 8, reach: float | None = None) -> None:
+    """:func:`restore_volume` on the device, with no read back: the same shift, band and stopping rule, the sums
+    by the solver's reduction (:meth:`PhaseFieldLBM.fluid_sums`) into ``rep`` (a float64 device array), d_xi
+    computed by a one-thread kernel from them, and a fixed ``max_sub`` shift launches that do nothing once the
+    control block says done (the host loop's early exit).
+
+    ``rep[s_target + 2]``: the target volume (sums written before the move); ``rep[s_first ..]``: written here,
+    the first sums after the move (``rep[s_first + 2]`` the volume moved); ``rep[s_sub ..]``: scratch;
+    ``rep[ctl ..]``: the control block (``CTL_*``: done, c, local, d_xi total, n_sub, volume, interface sum,
+    target, no-interface error, volume before the restore). ``use_near``: restrict to the interfaces within
+    ``reach`` (default W + 2) of the grains whose centre differs from ``centres_old`` (a Warp vec3 array), as
+    :func:`restore_volume` with ``near``. The caller reads ``rep`` once (volume after: ``rep[ctl + CTL_V]``;
+    ``rep[ctl + CTL_ERR] != 0``: no interface to put the water on, the InputError of :func:`restore_volume`).
+    g must be float32 (inside :meth:`PhaseFieldLBM.populations_float32`)."""
+    import warp as wp
+
+    from rev_sim.lbm.lattice import LATTICES
+
+    K = _restore_kernels()
+    dev = sim.device
+    band = sim._device_buffer("band", lambda: wp.zeros(sim.phi.shape, dtype=wp.float32, device=dev))
+    W = float(sim.params.W)
+    four_W = wp.float64(4.0 / W)
+    rt = wp.float64(rtol)
+    near = bool(use_near) and sim.n_grains > 0
+    if near:
+        rc = float(W + 2.0 if reach is None else reach)
+        half = int(math.ceil(sim._radius_max() + rc)) + 1
+        band.zero_()
+        wp.launch(K.mark_band_moved, dim=(sim.n_grains, (2 * half + 1) ** 3),
+                  inputs=[band, sim.centres, centres_old, sim.radii, rc, half], device=dev)
+    sim.fluid_sums(rep, s_first, band=band if near else None)
+    wp.launch(K.restore_start, dim=1, inputs=[rep, ctl, s_target, s_first, rt, int(max_sub), four_W, int(near)],
+              device=dev)
+    w = sim._device_buffer("phase_w", lambda: wp.array(LATTICES[sim.params.phase_lattice].w_array().astype(np.float32),
+                                                       dtype=wp.float32, device=dev))
+    for _ in range(int(max_sub)):
+        wp.launch(K.shift_with_populations_ctl, dim=sim.phi.shape, inputs=[sim.phi, sim.g, sim.solid, w, band, rep, ctl],
+                  device=dev)
+        sim.fluid_sums(rep, s_sub, band=band if near else None, skip_at=ctl + CTL_DONE)
+        wp.launch(K.restore_next, dim=1, inputs=[rep, ctl, s_sub, rt, int(max_sub), four_W], device=dev)

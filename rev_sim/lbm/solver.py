@@ -40,7 +40,7 @@ import numpy as np
 from rev2dike.errors import InstabilityError, require
 from rev_sim.units import LatticeParams
 
-log = logging.getLogger("rev2dike.lbm")
+log = logging.getLogger(__name__)
 
 UMAX_LIMIT = 0.3          # |u| (lu) above this: Mach ~ 0.5, stop with a diagnosis
 PHI_RANGE = (-0.5, 1.5)   # phi outside this range: the phase field has blown up
@@ -270,6 +270,155 @@ class PhaseFieldLBM:
             self._mass0 = v_after
         return {"volume_before": v_before, "volume_moved": v_moved, "volume_after": v_after,
                 "swept": v_before - v_moved}
+
+    # ------------------------------------------------------------------ moving grains on the device (issue #20)
+    # report buffer (float64, one device array, read once per move_grains call); offsets:
+    REP_V_BEFORE = 0      # fluid_sums before the move (+2: the water volume)
+    REP_FIRST = 4         # fluid_sums after the move (restore's first sums; +2: the volume moved)
+    REP_SUB = 8           # fluid_sums scratch of the restore sub-shifts
+    REP_COUNTS = 12       # boundary nodes listed, uncovered nodes listed
+    REP_CTL = 16          # restore control block (rev_sim.lbm.phase_shift.CTL_*)
+    REP_CALLER = 32       # slots 32..63 are the caller's (the coupler's cycle checks), read with the rest
+    REP_SIZE = 64
+
+    def _device_buffer(self, name: str, make):
+        """A device array kept between calls (built by ``make()`` on first use)."""
+        bufs = self.__dict__.setdefault("_dbufs", {})
+        if name not in bufs:
+            bufs[name] = make()
+        return bufs[name]
+
+    def report_buffer(self):
+        """The float64 device array (``REP_SIZE``) that :meth:`move_grains` fills and reads back once; slots from
+        ``REP_CALLER`` on are the caller's (written by its kernels before the call, returned with the rest)."""
+        wp = self.wp
+        return self._device_buffer("rep", lambda: wp.zeros(self.REP_SIZE, dtype=wp.float64, device=self.device))
+
+    def _radius_max(self) -> float:
+        """Largest grain radius (lu), cached on the host (the radii change only through set_solids(radii=...))."""
+        key = id(self.radii)
+        if getattr(self, "_rmax_key", None) != key:
+            self._rmax = float(self.radii.numpy().max()) if self.n_grains else 0.0
+            self._rmax_key = key
+        return self._rmax
+
+    def fluid_sums(self, rep, off: int, band=None, skip_at: int = -1) -> None:
+        """rep[off .. off + 3] = (sum phi (1 - phi), sum band phi (1 - phi), sum phi, grain nodes) over the fluid
+        nodes, float64, on the device (no read back): :func:`rev_sim.lbm.kernels.fluid_sums` over ``T`` threads
+        then two in-order row sums. ``T = 1`` on cpu: the nodes are added in C order, bit-identical to the host
+        path's per-node atomics; on a GPU T = 2^18 coalesced threads (deterministic too). ``skip_at``: see the
+        kernel."""
+        wp, KH, dev = self.wp, self.KH, self.device
+        T, R = (1, 1) if not str(dev).startswith("cuda") else (1 << 18, 1 << 9)
+        part = self._device_buffer("sum_part", lambda: wp.zeros(4 * T, dtype=wp.float64, device=dev))
+        mid = self._device_buffer("sum_mid", lambda: wp.zeros(4 * R, dtype=wp.float64, device=dev))
+        b = band if band is not None else self.phi
+        wp.launch(KH.fluid_sums, dim=T, inputs=[self.phi, self.solid, b, int(band is not None), self.n_grains, T, rep,
+                                                int(skip_at), part], device=dev)
+        wp.launch(KH.sum_rows, dim=R, inputs=[part, T // R, mid, 0, rep, int(skip_at)], device=dev)
+        wp.launch(KH.sum_rows, dim=1, inputs=[mid, R, rep, int(off), rep, int(skip_at)], device=dev)
+
+    def move_grains(self, centres, conserve_water: bool = True, refill: bool = True) -> dict:
+        """The device path of :meth:`set_solids` for moving grains (same count, radii and static solids): the same
+        mask, boundary list, refill and water restore, by kernels, with one read back of a small report at the end
+        (no per-step host arrays, no full-lattice temporaries).
+
+        ``centres``: a Warp vec3 array (lu) on the solver's device, e.g. written by
+        :func:`rev_sim.lbm.kernels.centres_from_positions` from the DEM; copied into ``self.centres``.
+        Differences from the host path: the water volumes are the reduction's (:meth:`fluid_sums`, in C order on cpu)
+        instead of :meth:`water_volume`'s column sums (the same to float64 round-off); the refill's equilibrium is
+        computed on the list of uncovered nodes only (the same kernel, the same values). Returns the dict of
+        :meth:`set_solids` plus ``report`` (the host copy of :meth:`report_buffer`) and ``restore`` (its d_xi,
+        n_sub, local). Raises the InputError of :func:`rev_sim.lbm.phase_shift.restore_volume` when water is
+        missing and no interface is left."""
+        from rev2dike.errors import InputError
+        from rev_sim.lbm import phase_shift as PS
+
+        wp, KH, dev = self.wp, self.KH, self.device
+        require(isinstance(centres, wp.array) and centres.shape[0] == self.n_grains, "lbm.centres",
+                getattr(centres, "shape", None), f"a Warp vec3 array of {self.n_grains} grains")
+        rep = self.report_buffer()
+        self.fluid_sums(rep, self.REP_V_BEFORE)
+        c_old = self._device_buffer("c_old", lambda: wp.zeros(self.n_grains, dtype=wp.vec3, device=dev))
+        wp.copy(c_old, self.centres)
+        wp.copy(self.centres, centres)
+        old = self._device_buffer("old_solid", lambda: wp.zeros(self.shape, dtype=wp.int32, device=dev))
+        wp.copy(old, self.solid)
+        wp.launch(KH.mask_copy, dim=self.shape, inputs=[self.solid, self._static], device=dev)
+        if self.n_grains:
+            half = int(math.ceil(self._radius_max())) + 1
+            wp.launch(KH.mask_spheres, dim=(self.n_grains, (2 * half + 1) ** 3),
+                      inputs=[self.solid, self.centres, self.radii, half], device=dev)
+        self._count.zero_()
+        wp.launch(KH.collect_boundary, dim=self.shape,
+                  inputs=[self.solid, self.centres, self.radii, self.n_grains,
+                          0.0 if self.wetting_h is None else self.wetting_h, self.h_min, self._count,
+                          self._bnodes, self._bnormals, self._bh], device=dev)
+        ucount = self._device_buffer("ucount", lambda: wp.zeros(1, dtype=wp.int32, device=dev))
+        ucount.zero_()
+        if refill:
+            cap = self._refill_capacity()
+            L = self._dbufs["refill"]
+            wp.launch(KH.uncovered_list, dim=self.shape, inputs=[old, self.solid, ucount, L["nodes"]], device=dev)
+            wp.launch(KH.refill_list, dim=cap, inputs=[L["nodes"], ucount, old, self.phi, self.p, self.u, L["phi"],
+                                                       L["p"], L["u"]], device=dev)
+            wp.launch(self.K.init_populations, dim=(cap, 1, 1),
+                      inputs=[L["f"], L["g"], L["phi"], L["p"], L["u"], L["phiu"], self.params.rho_l,
+                              self.params.rho_g], device=dev)
+            wp.launch(KH.scatter_populations, dim=cap, inputs=[L["nodes"], ucount, L["f"], L["g"], self.f, self.g],
+                      device=dev)
+        if conserve_water:
+            with self.populations_float32("g"):  # the shift edits g with a float32 kernel
+                PS.restore_volume_device(self, rep, self.REP_CTL, self.REP_V_BEFORE, self.REP_FIRST, self.REP_SUB,
+                                         True, c_old)
+        else:
+            self.fluid_sums(rep, self.REP_FIRST)
+        wp.launch(KH.counts_to_report, dim=1, inputs=[self._count, ucount, rep, self.REP_COUNTS], device=dev)
+        r = rep.numpy()                                   # the one read back of the call
+        n_b = int(r[self.REP_COUNTS])
+        if n_b > self._bnodes.shape[0]:                   # the list outgrew its arrays: reallocate and list again
+            self._collect_boundary()
+        else:
+            self.n_boundary = n_b
+        # the grain nodes of the new mask bound what the next move can uncover: the list grows before that call
+        self._refill_need = max(int(r[self.REP_FIRST + 3]), int(r[self.REP_V_BEFORE + 3]))
+        v_before, v_moved = float(r[self.REP_V_BEFORE + 2]), float(r[self.REP_FIRST + 2])
+        ctl = self.REP_CTL
+        if conserve_water and r[ctl + PS.CTL_ERR] != 0.0:
+            raise InputError("lbm.water", v_moved, "an interface to put the swept water back on",
+                             f"{v_before - v_moved:.4g} lu^3 of water displaced by moving grains and no interface left")
+        v_after = float(r[ctl + PS.CTL_V]) if conserve_water else v_moved
+        self._wet()
+        if self._mass0 is not None and not conserve_water:
+            self._mass0 = v_after
+        return {"volume_before": v_before, "volume_moved": v_moved, "volume_after": v_after,
+                "swept": v_before - v_moved, "report": r,
+                "restore": {"d_xi": float(r[ctl + PS.CTL_DXI]), "n_sub": int(r[ctl + PS.CTL_NSUB]),
+                            "local": bool(r[ctl + PS.CTL_LOCAL])} if conserve_water else None}
+
+    def _refill_capacity(self) -> int:
+        """Length of the uncovered-node list: the grain nodes of the mask before the move bound the nodes a move
+        can uncover (uncovered = grain before, fluid now); grown when the last report counted more."""
+        wp, dev = self.wp, self.device
+        need = getattr(self, "_refill_need", None)
+        if need is None:  # first call: count the grain nodes of the current mask once
+            s = self.solid.numpy()
+            need = int(np.count_nonzero((s >= 0) & (s < self.n_grains)))
+        bufs = self.__dict__.setdefault("_dbufs", {})
+        L = bufs.get("refill")
+        if L is not None and L["cap"] >= need:
+            return L["cap"]
+        cap = int(need * 1.25) + 1024
+        pt = wp.float32 if self.storage == "float32" else wp.float16
+        sg = self.g.shape[0]
+        bufs["refill"] = {"cap": cap, "nodes": wp.zeros(cap, dtype=wp.vec3i, device=dev),
+                          "phi": wp.zeros((cap, 1, 1), dtype=wp.float32, device=dev),
+                          "p": wp.zeros((cap, 1, 1), dtype=wp.float32, device=dev),
+                          "u": wp.zeros((cap, 1, 1), dtype=wp.vec3, device=dev),
+                          "phiu": wp.zeros((cap, 1, 1), dtype=wp.vec3, device=dev),
+                          "f": wp.zeros((19, cap, 1, 1), dtype=pt, device=dev),
+                          "g": wp.zeros((sg, cap, 1, 1), dtype=pt, device=dev)}
+        return cap
 
     def populations_float32(self, which: str = "fg"):
         """Context manager: inside it ``f`` and/or ``g`` (``which``: "f", "g" or "fg") are float32 arrays of the
