@@ -291,7 +291,9 @@ CASES: list[Case] = [
     Case("rev-step", "bench", "rev_sim.rev_cases:bench_rev_step",
          "coupled REV step (LBM + DEM + force exchange + mask rebuild) per second and the share of each part",
          sizes=("ci", "paper"),
-         options=(Option("cycles", int, 0, "coupling cycles to time (0: 10 at ci, 20 at paper)"),)),
+         options=(Option("cycles", int, 0, "coupling cycles to time (0: 10 at ci, 20 at paper)"),
+                  Option("path", str, "device", "device (the coupled step on the device, issue #20) or host (the "
+                         "reference host path, for comparison)"))),
     Case("two-sided-contact", "validate", "rev_sim.rev_cases:two_sided_contact",
          "the 200-grain REV's first failure (gas and liquid pores on the two sides of a near-contact): at rest",
          sizes=("ci", "paper")),
@@ -559,11 +561,13 @@ def bench_rev_step(ctx) -> None:
     """Coupled REV step: the wet sandcastle sample in its mould (``sandcastle_scene``; ci: 20 grains on a 44x44x48
     lattice; paper: 500 grains, R = 10 nodes, GPU), bridges seeded and relaxed, then ``cycles`` coupling cycles
     timed (Eqs. 5.7-5.9: n_ratio LBM steps, force exchange, n_ratio m DEM steps, mask rebuild + water restore).
-    Reports cycles/s, LBM steps/s and MLUPS of the coupled loop and the share of each part."""
+    Reports cycles/s, LBM steps/s and MLUPS of the coupled loop, the LBM steps alone (timed in the loop) and the
+    share of each part; ``--path host`` times the host path (the reference of issue #20's device path)."""
     import time
 
     import numpy as np
 
+    from rev2dike.errors import require
     from rev_sim.engine import REVEngine
     from rev_sim.scene import parse_scene
 
@@ -572,6 +576,9 @@ def bench_rev_step(ctx) -> None:
     eng = REVEngine(sc, device=ctx.device)
     eng._build()
     cp = eng.dem
+    path = str(ctx.options.get("path") or "device")
+    require(path in ("device", "host"), "bench.path", path, "device or host")
+    cp.device_path = path == "device"
     n = int(ctx.options.get("cycles") or (10 if ctx.size == "ci" else 20))
     cp.cycle()                         # warm-up: kernel compilation, first neighbour list
     for k in cp.timers:
@@ -586,9 +593,12 @@ def bench_rev_step(ctx) -> None:
     ctx.metric("lbm_steps_per_s", n * n_lbm / wall, unit="1/s")
     ctx.metric("coupled_mlups", n * n_lbm * nodes / wall / 1e6, unit="MLUPS")
     ctx.metric("dem_steps_per_s", n * cp.ratio["n_dem"] / wall, unit="1/s")
+    # the LBM steps of the loop alone (timed inside the cycle): the pure LBM rate, and the coupled rate over it
+    ctx.metric("lbm_only_mlups", n * n_lbm * nodes / max(cp.timers["lbm"], 1e-12) / 1e6, unit="MLUPS")
+    ctx.metric("coupled_over_lbm", 100 * cp.timers["lbm"] / wall, unit="%")
     for k, v in cp.shares().items():
         ctx.metric(f"share_{k}", 100 * v, unit="%")
     ctx.metric("drift_per_cycle_max", float(np.max(np.abs(cp.drift_per_cycle))), unit="-", tol=5e-3)
     ctx.notes.append(f"{len(sc.radii)} grains, lattice {sc.shape} ({nodes} nodes), n_ratio = "
                      f"{sc.coupling['n_ratio']}, {n_lbm} LBM + {cp.ratio['n_dem']} DEM steps per cycle, {n} cycles "
-                     f"in {wall:.2f} s on {ctx.device}")
+                     f"in {wall:.2f} s on {ctx.device}, {path} path")
