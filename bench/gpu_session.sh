@@ -18,7 +18,8 @@
 #   dem-paper  paper-size DEM validations (collision, energy, iso with 3,750 grains)
 #   doublet10  paper-size doublet (R = 4 mm, dx = 75 um), V = 10 uL
 #   triax-wet, triax-dry  paper-size triaxial validations (3,750 grains)
-#   rev-step, sandcastle  coupled REV step speed and the sandcastle at paper size
+#   rev-step, sandcastle  coupled REV step speed (the device path, issue #20) and the sandcastle at paper size
+#   rev-step-host  the same bench on the host path (--path host): the baseline of rev-step on the same card
 #   sphere   paper-size contact angles on a sphere
 #   coupling speed against error of the DEM-LBM coupling (bench/coupling_speed_vs_error.py --gpu: 125 grains,
 #            100^3 lattice, n_ratio 1..100 + the reference repeated and nudged; run it alone with STEP_TIMEOUT=580: not timed
@@ -78,6 +79,8 @@ for step in "$@"; do
     triax-dry) run val_triaxial_dry $R2D validate triaxial-dry --size paper --confining 50,100,200 \
            --json "$OUT/val_triaxial_dry.json" --out "$OUT/fig_triaxial_dry";;
     rev-step) run bench_rev_step $R2D bench rev-step --size paper --json "$OUT/bench_rev_step.json";;
+    rev-step-host) run bench_rev_step_host $R2D bench rev-step --size paper --path host --cycles 10 \
+           --json "$OUT/bench_rev_step_host.json";;
     sandcastle) run val_sandcastle $R2D validate sandcastle --size paper --json "$OUT/val_sandcastle.json" \
            --out "$OUT/fig_sandcastle";;
     sphere) run val_contact_angle_sphere $R2D validate contact-angle-sphere --size paper \
