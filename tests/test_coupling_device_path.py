@@ -99,6 +99,40 @@ def test_move_grains_matches_set_solids(conserve):
         assert max(r["restore"]["n_sub"] for r in rd) >= 1
 
 
+def test_move_grains_matches_set_solids_with_float16_storage():
+    """The same with float16 populations (the refill's equilibrium stored by the generated kernel of that storage,
+    the restore inside populations_float32): bit for bit too."""
+    import warp as wp
+
+    from rev_sim.lbm import init
+    from rev_sim.lbm.solver import PhaseFieldLBM
+    from rev_sim.units import LatticeParams
+
+    prm = LatticeParams(gamma=0.01, W=4, rho_l=1.0, rho_g=0.001, nu_l=0.1, nu_g=0.1, M=0.1, storage="float16")
+    c = np.array([[12.0, 12.0, 12.0], [24.5, 12.0, 12.0]])
+    r = np.array([5.0, 5.0])
+    phi, _ = init.bridges((40, 24, 24), c, r, 3.0, 4.0, 4.0, periodic=False)
+    out = {}
+    for dp in (False, True):
+        sim = PhaseFieldLBM((40, 24, 24), prm, centres=c, radii=r, theta_deg=40.0)
+        assert sim.storage == "float16"
+        sim.set_phi(phi)
+        sim.step(60)
+        cc = c.copy()
+        vols = []
+        for _ in range(4):
+            cc[1] += [0.4, 0.1, 0.0]
+            if dp:
+                rep = sim.move_grains(wp.array(cc.astype(np.float32), dtype=wp.vec3, device=sim.device))
+            else:
+                rep = sim.set_solids(centres=cc, conserve_water=True)
+            vols.append(rep["volume_after"])
+            sim.step(10)
+        out[dp] = (_state(sim), vols)
+    _assert_same(out[False][0], out[True][0])
+    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-12)
+
+
 def test_device_reduction_is_the_host_sum_on_cpu():
     """fluid_sums with one thread on the CPU adds in C order: the same float64 sums as the host path's
     band_sums (per-node atomics into one address)."""
