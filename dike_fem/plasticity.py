@@ -108,7 +108,13 @@ class PointParams:
         would be governed by the full-strength part and the region's FoS would fall below the global one)."""
         Fp = F if mask is None else np.where(np.asarray(mask, dtype=bool), F, min(F, 1.0))
         tp = self.tan_phi / Fp
-        return PointParams(self.E, self.nu, self.c / Fp, tp, np.minimum(self.tan_psi, tp), self.apex_ratio,
+        # F < 1 (a strengthened soil, for a FoS below 1): the dilatancy grows with the friction so that the
+        # non-associativity phi' - psi stays that of the real soil (issue 23, C). Dividing tan(phi') alone made
+        # phi'_F - psi reach 71 deg at F = 0.2 (psi = 0): the non-associated equilibrium then has no Newton
+        # solution at all, so a slope that did not stand at F = 1 could not be made to stand at any F.
+        phi, psi = np.arctan(self.tan_phi), np.arctan(self.tan_psi)
+        psi_F = np.maximum(psi, np.arctan(tp) - (phi - psi))
+        return PointParams(self.E, self.nu, self.c / Fp, tp, np.minimum(np.tan(psi_F), tp), self.apex_ratio,
                            self.c_floor)
 
     def subset(self, idx) -> "PointParams":

@@ -45,6 +45,8 @@ class SRMOptions:
     rtol: float = 1e-6         # Newton tolerance ||R|| / ||F_ext||
     jump: float = 20.0         # displacement-jump criterion, in units of the gravity displacement
     gravity_steps: int = 1
+    growth: float = 1000.0     # collapse: displacement rate max|du|/dF of a step > growth x that of the first step
+    retry_fraction: float = 0.25   # retries halve the sub-step down to retry_fraction x tol before a failure
 
     def validate(self, prefix: str = "stability") -> None:
         require(0 < self.tol <= 0.2, f"{prefix}.tol", self.tol, "a FoS tolerance in (0, 0.2]")
@@ -55,6 +57,8 @@ class SRMOptions:
         require(1e-12 <= self.rtol <= 1e-3, f"{prefix}.rtol", self.rtol, "in [1e-12, 1e-3]")
         require(self.jump > 1, f"{prefix}.jump", self.jump, "> 1")
         require(1 <= self.gravity_steps <= 50, f"{prefix}.gravity_steps", self.gravity_steps, "in [1, 50]")
+        require(self.growth > 1, f"{prefix}.growth", self.growth, "> 1")
+        require(0 < self.retry_fraction <= 1, f"{prefix}.retry_fraction", self.retry_fraction, "in (0, 1]")
 
 
 @dataclass
@@ -71,6 +75,8 @@ class FoSResult:
     u0_max: float = 0.0
     region_points: int = 0                        # quadrature points whose strength was reduced (all: global FoS)
     mechanism: dict = field(default_factory=dict)  # Mechanics.mechanism() at F_lo, relative to the in-situ state
+    hi_reason: str = ""                           # why the trial at F_hi failed (the collapse criterion met)
+    growth_at_lo: float = float("nan")            # displacement rate of the last stable step / the first's
 
     @property
     def half_width(self) -> float:
@@ -111,12 +117,13 @@ def _factor_of_safety(mech, opts: SRMOptions, initial: dict | None, label: str) 
     mech.rtol = opts.rtol
     trials = []
 
-    def run(F, **kw):
+    def run(F, F_from=None, **kw):
         t = time.perf_counter()
         info = mech.solve(F=F, max_it=opts.max_it, **kw)
-        trials.append({"F": F, "converged": info.converged, "iterations": info.iterations,
+        trials.append({"F": F, "F_from": F_from, "converged": info.converged, "iterations": info.iterations,
                        # a diverged trial has no displacement: None (JSON null), not NaN (invalid JSON)
                        "du_max": info.du_max if math.isfinite(info.du_max) else None, "reason": info.reason,
+                       "outcome": "stands" if info.converged else "not converged",
                        "wall_s": time.perf_counter() - t})
         return info
 
@@ -143,43 +150,75 @@ def _factor_of_safety(mech, opts: SRMOptions, initial: dict | None, label: str) 
     u0 = max(mech.u_max(), 1e-12)
     stable = mech.snapshot()
     insitu_eps_p = stable["eps_p"].copy()
-    F_lo, F_hi = F0, None
+    F_lo, F_hi, hi_reason = F0, None, ""
     step = opts.step
+    d_min = opts.tol * opts.retry_fraction     # smallest retry sub-step: a failure closer than this is a collapse
+    rate0 = None                                # displacement rate max|du|/dF of the first stable step
+    rates = []                                  # (F, rate / rate0) of every stable step
 
-    def failed(info) -> bool:
-        if not info.converged:
-            return True
+    def collapse_by_growth(info, dF) -> str:
+        """The collapse criterion of a converged step: the displacement rate max|du|/dF against the first
+        stable step's (a mechanism: the displacement grows without bound as F nears the FoS), or the jump in
+        units of the gravity displacement (kept from the former criterion)."""
+        nonlocal rate0
+        rate = info.du_max / max(dF, 1e-12)
+        if rate0 is None:
+            rate0 = max(rate, 1e-30)
+        g = rate / rate0
+        trials[-1]["growth"] = g
+        if g > opts.growth:
+            return f"collapse: displacement rate {g:.3g} x that of the first step > growth = {opts.growth:g}"
         if info.du_max > opts.jump * u0:
-            info.reason = f"displacement jump {info.du_max / u0:.3g} x u0 > {opts.jump}"
-            trials[-1]["reason"] = info.reason
-            trials[-1]["converged"] = False
-            return True
-        return False
+            return f"collapse: displacement jump {info.du_max / u0:.3g} x u0 > jump = {opts.jump:g}"
+        return ""
 
-    # continuation with step halving: a failure counts only once it is confirmed by a step <= tol from the
-    # last stable state (a large step can fail for numerical reasons where smaller ones pass)
-    seen_failure = False
-    while True:
-        F = F_lo + step
-        if F > opts.F_max:
+    # Continuation with retries and monotone bracketing (issue 23, A). A target F is approached from the last
+    # stable state; a step that does not converge (iteration cap, divergence, local return failures: the
+    # algorithm) is retried from the last converged state with the sub-step halved, and a trial is called
+    # failed (a collapse) only when (a) a sub-step <= d_min from a converged state still has no equilibrium, or
+    # (b) a converged step shows the displacement growth of a mechanism. Every converged sub-step is a stable
+    # state (F_lo rises); no F at or above a failed one is tried again, so every F above a failure fails.
+    while F_hi is None or F_hi - F_lo > opts.tol * (1 + 1e-9):
+        target = F_lo + step if F_hi is None else 0.5 * (F_lo + F_hi)
+        if target > opts.F_max:
             raise InstabilityError("strength reduction", label or "slope", None,
                                    f"no failure up to F = {opts.F_max}")
-        mech.restore(stable)
-        info = run(F)
-        if failed(info):
-            F_hi = F
-            log.info("%s: F = %.4g fails (step %.3g)", label, F, step)
-            if step <= opts.tol * (1 + 1e-9):
+        d = target - F_lo
+        failed_at = None
+        while F_lo < target - 1e-12:
+            Fn = min(F_lo + d, target)
+            mech.restore(stable)
+            info = run(Fn, F_from=F_lo)
+            why = collapse_by_growth(info, Fn - F_lo) if info.converged else ""
+            if info.converged and not why:
+                rates.append((Fn, trials[-1].get("growth", 1.0)))
+                F_lo, stable = Fn, mech.snapshot()
+                log.info("%s: F = %.4g stands", label, Fn)
+                continue
+            if why:
+                trials[-1].update(converged=False, reason=why, outcome="collapse")
+                failed_at, hi_reason = Fn, why
                 break
-            step *= 0.5
-            seen_failure = True
-        else:
-            F_lo, stable = F, mech.snapshot()
-            log.info("%s: F = %.4g stands", label, F)
-            if not seen_failure:
-                step *= 1.5
+            if Fn - F_lo <= d_min * (1 + 1e-9):
+                g = rates[-1][1] if rates else float("nan")
+                trials[-1]["outcome"] = "collapse"
+                trials[-1]["reason"] = (f"collapse: no equilibrium {Fn - F_lo:.3g} above a stable state "
+                                        f"({info.reason}; displacement rate of the last stable step "
+                                        f"{g:.3g} x the first)")
+                failed_at, hi_reason = Fn, trials[-1]["reason"]
+                break
+            trials[-1]["outcome"] = "retried"
+            log.info("%s: F = %.4g not converged (%s): retry from F = %.4g with sub-step %.3g", label, Fn,
+                     info.reason, F_lo, 0.5 * (Fn - F_lo))
+            d = 0.5 * (Fn - F_lo)
+        if failed_at is not None:
+            F_hi = failed_at if F_hi is None else min(F_hi, failed_at)
+            log.info("%s: F = %.4g fails (%s)", label, failed_at, hi_reason)
+        elif F_hi is None:
+            step *= 1.5
     mech.restore(stable)
     mechanism = mech.mechanism(eps_p_ref=insitu_eps_p)
     return FoSResult(fos=0.5 * (F_lo + F_hi), F_lo=F_lo, F_hi=F_hi, tol=opts.tol, solver_rtol=opts.rtol,
                      trials=trials, wall_s=time.perf_counter() - t0, n_cells=mech.bundle.num_cells_global,
-                     F_start=F0, u0_max=u0, mechanism=mechanism)
+                     F_start=F0, u0_max=u0, mechanism=mechanism, hi_reason=hi_reason,
+                     growth_at_lo=rates[-1][1] if rates else float("nan"))
