@@ -519,7 +519,8 @@ class Fused:
         curves E_d, E_w and their l-derivatives per family (for the p*/chi head).
 
         Main curves from one exponential: e = exp(a (l - b)), E_d = 1 / (1 + e), E_w = 1 / (1 + e q) with
-        q = exp(a delta) (the logistic of :func:`main_curves`; dE/dl = -a e E^2). The clamps of :func:`families_d`
+        q = exp(a delta) (the logistic of :func:`main_curves`; dE/dl = -a e E^2, with e and e q capped at
+        finfo.max^(1/4) so that dE stays finite, 0 in effect, at any suction). The clamps of :func:`families_d`
         are one clamp to [E_w, E_d] each (E_w <= E_d), their derivatives the active piece, selected by exact 0/1
         weights."""
         C = l.shape[0]
@@ -529,7 +530,10 @@ class Fused:
         e, eq, Ed, Ew, Em, E, Es, Ep = (w[k] for k in ("e", "eq", "Ed", "Ew", "Em", "E", "Es", "Ep"))
         torch.sub(l[:, None, None], Q["b"], out=e)
         e.mul_(Q["a"]).exp_()                                   # e = exp(a (l - b))
+        cap = torch.finfo(l.dtype).max ** 0.25                  # e = inf at huge suction would give dE = inf * 0
+        e.clamp_(max=cap)
         torch.mul(e, pre["q"], out=eq)
+        eq.clamp_(max=cap)
         torch.add(e, 1.0, out=Ed).reciprocal_()
         torch.add(eq, 1.0, out=Ew).reciprocal_()
         dry = pre["dry"]
