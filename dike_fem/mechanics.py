@@ -20,7 +20,7 @@ P1 triangles lock under the isochoric plastic flow of psi = 0 (the collapse load
 over-estimated); P2 with degree-2 quadrature is the usual remedy (Sloan & Randolph 1982) and converges in the
 mesh study of ``griffiths-lane`` (docs/mechanics.md).
 
-Global solver: Newton with the consistent tangent, LU (MUMPS) per iteration, step halving (down to 1/4)
+Global solver: Newton with the consistent tangent, LU (MUMPS) per iteration, step halving (down to 1/64)
 while the out-of-balance force more than doubles; convergence when ||R|| <= rtol ||F_ext|| (the norm of the
 load vector). Works in parallel under MPI (PETSc vectors, global norms).
 """
@@ -196,6 +196,8 @@ class Mechanics:
         self.bcs = bcs
         self.srm_mask = None   # quadrature points whose strength is reduced by F (None: all)
         self.rm = ReturnMapping()
+        self.backtrack_min = 1.0 / 64   # smallest Newton step fraction of the backtracking (halving; was 1/4)
+        self.diverge = 10.0         # ||R|| / ||F_ext|| above which an iterate counts as diverged (was 1: issue 23, A)
         self._prm_active = self.params
         self._last = None
         self._warm = None
@@ -396,14 +398,14 @@ class Mechanics:
             self._update_constitutive()
             rn = self._assemble_residual() / ref
             alpha = 1.0
-            while (not math.isfinite(rn) or rn > 2.0 * res[-1]) and alpha > 0.3:
+            while (not math.isfinite(rn) or rn > 2.0 * res[-1]) and alpha > self.backtrack_min * 1.2:
                 # backtracking: halve the Newton step while the out-of-balance force grows
                 alpha *= 0.5
                 self.Du.x.array[:] -= alpha * self.ddu.x.array
                 self._update_constitutive()
                 rn = self._assemble_residual() / ref
             res.append(rn)
-            if not math.isfinite(rn) or rn > 1.0:
+            if not math.isfinite(rn) or rn > self.diverge:
                 info.reason = f"diverged (residual {rn:.3g})"
                 info.iterations = it
                 return info

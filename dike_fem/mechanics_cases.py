@@ -21,7 +21,32 @@
 from rev2dike.contract import Case, Option
 
 GL = dict(H=10.0, ratio=2.0, gamma=20e3, c_ratio=0.05, phi=20.0, psi=0.0, E=1e8, nu=0.3)
-GL_REF = 1.4
+GL_REF = 1.4        # Griffiths & Lane (1999) example 1: their FE value
+GL_BISHOP = 1.378   # the same slope, Bishop's simplified method (Griffiths & Lane 1999, example 1)
+
+
+def richardson(hs, fos):
+    """Richardson extrapolation of the FoS from the last three meshes (sizes ``hs``, coarse to fine):
+    the observed order p = ln((f2 - f1)/(f3 - f2)) / ln(r) with r = h2/h3 (equal ratios assumed: the
+    general form solves for p numerically) and F_inf = f3 + (f3 - f2)/(r^p - 1). Returns (F_inf, p) or
+    (nan, nan) when the three values are not monotone and contracting (no asymptotic range)."""
+    import math
+
+    (h1, h2, h3), (f1, f2, f3) = hs[-3:], fos[-3:]
+    if not ((f2 - f1) * (f3 - f2) > 0 and abs(f3 - f2) < abs(f2 - f1)):
+        return float("nan"), float("nan")
+    r12, r23 = h1 / h2, h2 / h3
+    q = (f2 - f1) / (f3 - f2)
+    # solve (r12^p - 1) / (1 - r23^-p) = q for p (bisection; equal ratios: p = ln q / ln r)
+    g = lambda p: (r12 ** p - 1.0) / (1.0 - r23 ** (-p)) - q  # noqa: E731
+    lo, hi = 1e-3, 12.0
+    if g(lo) * g(hi) > 0:
+        return float("nan"), float("nan")
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if g(lo) * g(mid) > 0 else (lo, mid)
+    p = 0.5 * (lo + hi)
+    return f3 + (f3 - f2) / (r23 ** p - 1.0), p
 
 
 def _gl_mesh_sizes(size: str, opt: str | None):
@@ -72,13 +97,15 @@ def griffiths_lane(ctx) -> None:
         ctx.metric("fos_change_last_refinement", rows[-1][2] - rows[-2][2], unit="-")
         ctx.check("mesh_converging", abs(rows[-1][2] - rows[-2][2]) <= max(abs(rows[1][2] - rows[0][2]), 0.03))
     if len(rows) >= 3:
-        # Richardson-type extrapolation in h (order fitted from the last three meshes when monotone)
-        f1, f2, f3 = rows[-3][2], rows[-2][2], rows[-1][2]
-        if (f2 - f1) * (f3 - f2) > 0 and abs(f3 - f2) < abs(f2 - f1):
-            p = np.log(abs((f2 - f1) / (f3 - f2))) / np.log(rows[-2][0] / rows[-1][0])
-            ext = f3 + (f3 - f2) / ((rows[-2][0] / rows[-1][0]) ** p - 1)
-            ctx.metric("fos_extrapolated", ext, reference=GL_REF, unit="-")
+        # Richardson extrapolation in h (order fitted from the last three meshes when monotone)
+        ext, p = richardson([r[0] for r in rows], [r[2] for r in rows])
+        if np.isfinite(ext):
+            ctx.metric("fos_extrapolated", ext, reference=GL_BISHOP, unit="-")
             ctx.metric("convergence_order", p, unit="-")
+            for r in rows:
+                ctx.metric(f"fos_error_vs_extrapolated_h{r[0]:g}", r[2] / ext - 1.0, unit="-")
+    for r in rows:
+        ctx.metric(f"fos_error_vs_bishop_h{r[0]:g}", r[2] / GL_BISHOP - 1.0, unit="-")
     ctx.check("published_range_1.35_1.45", 1.35 <= fos <= 1.45)
     ctx.note(f"P2 triangles, degree-2 quadrature, psi = 0, bisection to {tol} on F; rigid base at the toe, "
              "roller at the back 15 m behind the crest")
@@ -315,7 +342,17 @@ def fos_bench(ctx) -> None:
         ctx.metric(f"cells_h{h:g}", r.n_cells, unit="cells")
         ctx.metric(f"s_per_fos_h{h:g}", wall, unit="s")
         ctx.metric(f"s_per_trial_h{h:g}", r.wall_s / max(n_solves, 1), unit="s")
-        ctx.metric(f"fos_error_h{h:g}", abs(r.fos - GL_REF), unit="-")
+        # the error against a stated reference: Bishop's simplified 1.378 (Griffiths & Lane's FE value 1.4 is
+        # itself a coarse-mesh SRM value; the FoS falls below it with refinement: issue 23, B)
+        ctx.metric(f"fos_h{h:g}", r.fos, unit="-")
+        ctx.metric(f"fos_error_h{h:g}", r.fos / GL_BISHOP - 1.0, unit="-")
+        ctx.metric(f"fos_error_vs_gl_fe_h{h:g}", r.fos / GL_REF - 1.0, unit="-")
+    if len(rows) >= 3:
+        ext, p = richardson([r[0] for r in rows], [r[2] for r in rows])
+        ctx.metric("fos_extrapolated", ext, reference=GL_BISHOP, unit="-")
+        ctx.metric("convergence_order", p, unit="-")
+        for r in rows:
+            ctx.metric(f"fos_error_vs_extrapolated_h{r[0]:g}", r[2] / ext - 1.0, unit="-")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -325,11 +362,12 @@ def fos_bench(ctx) -> None:
     ax[0].loglog([r[1] for r in rows], [r[3] for r in rows], "o-")
     ax[0].set_xlabel("cells")
     ax[0].set_ylabel("s per FoS evaluation")
-    ax[1].semilogx([r[3] for r in rows], [abs(r[2] - GL_REF) for r in rows], "s-")
+    ax[1].semilogx([r[3] for r in rows], [100 * (r[2] / GL_BISHOP - 1) for r in rows], "s-")
     for r in rows:
-        ax[1].annotate(f"{r[1]} cells", (r[3], abs(r[2] - GL_REF)), fontsize=7)
+        ax[1].annotate(f"{r[1]} cells", (r[3], 100 * (r[2] / GL_BISHOP - 1)), fontsize=7)
+    ax[1].axhline(0.0, color="k", lw=0.6)
     ax[1].set_xlabel("s per FoS evaluation")
-    ax[1].set_ylabel("|FoS - 1.4| (Griffiths-Lane)")
+    ax[1].set_ylabel("FoS / 1.378 - 1 (%) (Griffiths-Lane, Bishop)")
     fig.tight_layout()
     p = ctx.path("fos-bench.png")
     fig.savefig(p, dpi=120)
@@ -356,7 +394,8 @@ CASES: list[Case] = [
          options=(Option("model", str, "", "surrogate model file (default: the shipped data/model.pt)"),
                   Option("fos_tol", float, 0.0, "bisection bracket width on F (0: 0.1 for ci, 0.02 for paper)"))),
     Case("fos", "bench", "dike_fem.mechanics_cases:fos_bench",
-         "seconds per FoS evaluation and FoS error against mesh size (Griffiths-Lane slope)",
+         "seconds per FoS evaluation and FoS error (vs Bishop 1.378 and the Richardson value) against mesh size "
+         "(Griffiths-Lane slope)",
          options=(Option("meshes", str, "", "comma-separated mesh sizes h (m)"),
                   Option("fos_tol", float, 0.01, "bisection bracket width on F"))),
 ]
