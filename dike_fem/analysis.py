@@ -201,6 +201,43 @@ def _next_refinement(rows, candidates, events, min_gap: float, contrast: float =
     return None, "the minimum is resolved (to the seepage steps, or FoS(t) is flat within the tolerance around it)"
 
 
+def seepage_solver(spec: AnalysisSpec, bundle, scenario, crest: float, model=None, zones_present=None,
+                   quad_degree: int = 2):
+    """The Richards solver of an analysis on its mesh ``bundle`` (the boundaries of a dike section, the initial
+    state of ``[initial]``; not yet equilibrated), and the seepage options used (a dict)."""
+    from mpi4py import MPI
+
+    from .constitutive import GAMMA_W
+    from .seepage import Hydrostatic, RichardsSolver, SeepageBoundaries, SeepageOptions
+
+    comm = bundle.mesh.comm
+    if zones_present is None:
+        zones_present = set().union(*comm.allgather(set(np.unique(bundle.cell_tags.values).tolist())))
+    hmats = _hydraulic_materials(spec, zones_present, model)
+    B = BOUNDARIES
+    bnd = SeepageBoundaries(outer=(B["water_slope"], B["water_surface"]),
+                            seepage=(B["land_slope"], B["land_surface"]),
+                            rain=(B["crest"], B["water_slope"], B["land_slope"], B["land_surface"],
+                                  B["water_surface"]))
+    present_f = set().union(*comm.allgather(set(np.unique(bundle.facet_tags.values).tolist())))
+    bnd.outer = tuple(t for t in bnd.outer if t in present_f)
+    bnd.seepage = tuple(t for t in bnd.seepage if t in present_f)
+    bnd.rain = tuple(t for t in bnd.rain if t in present_f) if scenario.rain.events else ()
+    sopt = dict(spec.seepage)
+    sopt.setdefault("dt_initial", 60.0)
+    sopt.setdefault("dt_max", max(scenario.t_end / 50.0, 60.0))
+    sopt.setdefault("dt_min", 1e-3)
+    if spec.surrogate is not None:
+        sopt.setdefault("surrogate_ood", spec.surrogate.get("ood", "warn"))
+    opts = SeepageOptions(**sopt, quadrature_degree=quad_degree, overtopping=spec.overtopping,
+                          crest_elevation=crest) if "quadrature_degree" not in sopt else SeepageOptions(
+        **sopt, overtopping=spec.overtopping, crest_elevation=crest)
+    seep = RichardsSolver(bundle.mesh, hmats, bundle.cell_tags, bundle.facet_tags, boundaries=bnd,
+                          scenario=scenario, initial=Hydrostatic(spec.water_table, h_min=-spec.s_max / GAMMA_W),
+                          options=opts, extra_quadrature_degrees=(quad_degree,))
+    return seep, sopt
+
+
 def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, refine: int | None = None) -> dict:
     """Run a full analysis; returns the summary dict (also written to ``summary.json``).
 
@@ -217,7 +254,6 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
     from .mechanics import Mechanics
     from .output import FieldWriter, Section, cell_average, corner_values, phreatic_elevation, phreatic_segments, \
         plot_cells, plot_fos_history, plot_mechanism, plot_section_field, plot_zones, write_json, write_report
-    from .seepage import Hydrostatic, RichardsSolver, SeepageBoundaries, SeepageOptions
     from .stability import factor_of_safety
 
     t_wall = time.perf_counter()
@@ -249,28 +285,7 @@ def run_analysis(path_or_spec, out_dir: str | Path | None = None, comm=None, ref
                 hint="the dike is overtopped: set scenario.overtopping = true to model overflow")
     # ---------------------------------------------------------------- solvers
     mech = Mechanics(bundle, _mech_materials(spec, zones_present), degree=spec.degree)
-    hmats = _hydraulic_materials(spec, zones_present, model)
-    B = BOUNDARIES
-    bnd = SeepageBoundaries(outer=(B["water_slope"], B["water_surface"]),
-                            seepage=(B["land_slope"], B["land_surface"]),
-                            rain=(B["crest"], B["water_slope"], B["land_slope"], B["land_surface"],
-                                  B["water_surface"]))
-    present_f = set().union(*comm.allgather(set(np.unique(bundle.facet_tags.values).tolist())))
-    bnd.outer = tuple(t for t in bnd.outer if t in present_f)
-    bnd.seepage = tuple(t for t in bnd.seepage if t in present_f)
-    bnd.rain = tuple(t for t in bnd.rain if t in present_f) if scenario.rain.events else ()
-    sopt = dict(spec.seepage)
-    sopt.setdefault("dt_initial", 60.0)
-    sopt.setdefault("dt_max", max(scenario.t_end / 50.0, 60.0))
-    sopt.setdefault("dt_min", 1e-3)
-    if spec.surrogate is not None:
-        sopt.setdefault("surrogate_ood", spec.surrogate.get("ood", "warn"))
-    opts = SeepageOptions(**sopt, quadrature_degree=mech.quad_degree, overtopping=spec.overtopping,
-                          crest_elevation=crest) if "quadrature_degree" not in sopt else SeepageOptions(
-        **sopt, overtopping=spec.overtopping, crest_elevation=crest)
-    seep = RichardsSolver(bundle.mesh, hmats, bundle.cell_tags, bundle.facet_tags, boundaries=bnd,
-                          scenario=scenario, initial=Hydrostatic(spec.water_table, h_min=-spec.s_max / GAMMA_W),
-                          options=opts, extra_quadrature_degrees=(mech.quad_degree,))
+    seep, sopt = seepage_solver(spec, bundle, scenario, crest, model, zones_present, mech.quad_degree)
 
     direct_zones = [ZONES[z] for z, m in spec.materials.items() if m.strength == "direct"]
     direct_q = np.isin(mech.zone_q, direct_zones) if direct_zones else None

@@ -122,6 +122,11 @@ class SeepageOptions:
     newton_tol: float = 1e-6           # max |dh| (m) at convergence (or only where saturated, when ...)
     newton_tol_theta: float = 1e-10    # ... max |dW| (water content) at the vertices/points is below this
     newton_max_update: float = math.inf  # cap of max |dh| per iteration (m); damping for very dry starts
+    chord_capacity: bool = False       # lumped P1: the storage coefficient of a point whose tangent C is < 1/10
+                                       # of the chord (W - W_n) / (h - h_n) takes the chord (issue #23)
+    hysteresis_in_step: bool = True    # iterates on the scanning curve their commit gives (issue #23)
+    head_bounds: bool = False          # clip each iterate's total head h + z into the range the maximum principle
+                                       # allows (previous state, boundary values, ponding) + a margin (issue #23)
     n_fast: int = 4                    # grow dt after <= n_fast iterations
     n_slow: int = 8                    # shrink dt after >= n_slow iterations
     grow: float = 1.5
@@ -613,6 +618,7 @@ class RichardsSolver:
         vals = self.qm.points.evaluate(self.qm.head())
         self.qm.set(self.W, vals.W)
         self.qm.set(self.W_n, vals.W)
+        self._Wn_pts = vals.W.copy() if self.lumped else None
         self.h_n.x.array[:] = self.h.x.array
         self.volume0 = self.volume()
         self.history: list[StepRecord] = []
@@ -621,6 +627,7 @@ class RichardsSolver:
         self.n_switch_unsettled = 0
         self.timers = {"constitutive": 0.0, "assemble": 0.0, "solve": 0.0}
         self._freeze = None
+        self._bounds = None
         self.n_linear_solves = 0          # Newton/Picard iterations, failed attempts included
         self.surrogate_ood: dict = {}     # per zone using the surrogate: points out of its envelope (max over steps)
         if self.qs.points.has_surrogate:
@@ -723,18 +730,31 @@ class RichardsSolver:
         hq = self.qs.head()
         vals = None
         if self.qk is None or self.qm is self.qs or (self.conductivity == "loglinear" and self.loglinear_safeguard):
-            vals = self.qs.points.evaluate(hq)
+            vals = self._trial_evaluate(self.qs, hq)
         if self.qk is None:   # "gauss": K(h_q), dK(h_q)
             self.qs.set(self.K, vals.K)
             self.qs.set(self.dK, vals.dK)
         if self.qm is self.qs:
             vm = vals
         else:
-            vm = self.qm.points.evaluate(self.qm.head())
+            vm = self._trial_evaluate(self.qm, self.qm.head())
         self.qm.set(self.W, vm.W)
-        self.qm.set(self.C, vm.C)
+        C = vm.C
+        if self.lumped and self.opt.chord_capacity and getattr(self, "_Wn_pts", None) is not None:
+            # the chord of the retention curve between the accepted head and the iterate: where the tangent is far
+            # below it (the iterate went past the steep part of S_r(h), into the flat saturated or dry end) the
+            # tangent's update -dW / C would throw the head by dW / S_s (1e4 m; issue #23); the chord's update
+            # brings the point back no further than the accepted head
+            d = self.qm.head() - self.h_n.x.array[self.qm.pt_dof]
+            big = np.abs(d) > 1e-6
+            chord = np.where(big, (vm.W - self._Wn_pts) / np.where(big, d, 1.0), 0.0)
+            use = chord > 10.0 * C
+            if use.any():
+                C = np.where(use, chord, C)
+            self.n_chord_points = int(use.sum())
+        self.qm.set(self.C, C)
         if self.qk is not None:
-            vk = vm if self.qk is self.qm else self.qk.points.evaluate(self.qk.head())
+            vk = vm if self.qk is self.qm else self._trial_evaluate(self.qk, self.qk.head())
             if self.conductivity == "loglinear":
                 self._loglinear(vk.K, vk.dK, vals)
             else:   # "interpolated": K_q = sum_i N_i K(h_i), the residual exactly so
@@ -743,6 +763,26 @@ class RichardsSolver:
                 self.qk.set(self.dKv, vk.dK)
         self._Wm = vm.W
         return hq, vals
+
+    def _trial_evaluate(self, qset, hq):
+        """Point hydraulics of the iterate ``hq`` on the scanning curve that the commit of this head would give
+        (``retention.update(s, accepted state)``: a point that reverses in this step wets or dries along the curve
+        through the step's start), so that accepting the step leaves W at the accepted head unchanged. With the
+        accepted state itself, a step that reverses a point ran on the old branch and the commit then moved W at
+        the accepted head (a factor 2 at a dry point after a sudden loading: the next step had to give the water
+        back at once and failed at any dt; issue #23). ``SeepageOptions.hysteresis_in_step = False``: the old way."""
+        pts = qset.points
+        if not (self.opt.hysteresis_in_step and pts.states):
+            return pts.evaluate(hq)
+        saved = dict(pts.states)
+        try:
+            for k, st in saved.items():
+                s = suction_from_head(np.asarray(hq, dtype=float)[pts.index[k]])
+                pts.states[k] = pts.materials[k].retention.update(s, st)
+            return pts.evaluate(hq)
+        finally:
+            pts.states.clear()
+            pts.states.update(saved)
 
     def _restore_derived(self) -> None:
         """W, C, K, dK of the accepted head (after a failed trial; no hysteresis state is committed)."""
@@ -791,6 +831,30 @@ class RichardsSolver:
             info = (tuple(float(c) for c in self.xdof[j]), zone, GROUP_NAMES[int(grp)], float(self.h.x.array[j]))
         info = self.comm.bcast(info, root=best[1])
         return best[0], info
+
+    def _head_bounds(self, cons: np.ndarray, val: np.ndarray):
+        """Bounds (lo, hi) per dof of the pressure head of a Newton/Picard iterate: without sources, the total head
+        ``H = h + z`` of the solution of a step lies between the smallest and the largest of the previous state's
+        ``H`` and the boundary values (the discrete maximum principle of the lumped scheme on an M-matrix mesh);
+        rain raises the upper bound to the ponding level of the rain surfaces (``z + h_pond``), an inflow through a
+        flux boundary lifts it. A margin of a tenth of the range (+ 1 cm) covers the meshes whose stiffness matrix
+        is not an M-matrix (obtuse triangles). None when there is no bound."""
+        z = self.zdof
+        Hn = self.h_n.x.array[: self.n_owned] + z[: self.n_owned]
+        Hc = (val + z)[: self.n_owned][cons[: self.n_owned]]
+        hi = max(float(np.max(Hn, initial=-np.inf)), float(np.max(Hc, initial=-np.inf)))
+        lo = min(float(np.min(Hn, initial=np.inf)), float(np.min(Hc, initial=np.inf)))
+        if float(self.rain_c.value) > 0 and self.m_rain.any():
+            hi = max(hi, float(np.max(z[self.m_rain])) + self.opt.h_pond)
+        flux_in = any(float(c.value) > 0 for c in self.flux_c.values())
+        hi = self.comm.allreduce(hi, op=MPI.MAX)
+        lo = self.comm.allreduce(lo, op=MPI.MIN)
+        if self.comm.allreduce(int(flux_in), op=MPI.MAX):
+            hi = math.inf
+        if not (math.isfinite(lo) and lo <= hi):
+            return None
+        margin = 0.1 * (hi - lo if math.isfinite(hi) else 0.0) + 0.01
+        return lo - margin - z, hi + margin - z
 
     def _limited(self, du: np.ndarray) -> np.ndarray:
         """The Newton update, clipped per dof to ``newton_max_update`` (m) when that is finite."""
@@ -844,7 +908,12 @@ class RichardsSolver:
             if not math.isfinite(dh_inf):
                 raise _StepFailed("non-finite Newton update (NaN/inf)", where)
             step = self._limited(self.du.x.array)
-            # the divergence guard looks at the update actually applied (clipped by newton_max_update)
+            if self._bounds is not None:
+                # the total head of the iterate inside the range of the maximum principle: from a dry start the
+                # iterates overshoot (h of +-1e3 m, flipping between dry and saturated; issue #23)
+                h_try = np.clip(self.h.x.array + step, self._bounds[0], self._bounds[1])
+                step = h_try - self.h.x.array
+            # the divergence guard looks at the update actually applied (clipped by newton_max_update, bounds)
             dh_step, where_step = (dh_inf, where) if step is self.du.x.array else self._max_loc(step)
             if dh_step > 1e4:
                 raise _StepFailed(f"Newton diverging (max |dh| = {dh_step:.3g} m at iteration {it + 1})", where_step)
@@ -871,6 +940,7 @@ class RichardsSolver:
         for sweep in range(1, self.opt.switch_max + 1):
             cons, val, group, hard = self._constraints(t_new, active)
             self._last_group = group
+            self._bounds = self._head_bounds(cons, val) if self.opt.head_bounds else None
             its, hq, vals = self._newton(cons, val)
             its_total += its
             h = self.h.x.array
@@ -932,6 +1002,8 @@ class RichardsSolver:
             self._check_envelope(hq)
         self.W_n.x.array[:] = self.W.x.array
         self.h_n.x.array[:] = self.h.x.array
+        if self.lumped:
+            self._Wn_pts = self._Wm.copy()
         vol = self.volume()
         for k, v in inflow.items():
             self.cumulative_inflow[k] = self.cumulative_inflow.get(k, 0.0) + v
