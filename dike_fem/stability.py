@@ -5,17 +5,20 @@ contribution to strength, chi s tan(phi') through Bishop's effective stress (:mo
 reduced with tan(phi'), so the whole unsaturated shear strength tau_f = c' + (sigma - u_a + chi s) tan(phi')
 is divided by F (the FoS is defined on the total available shear strength, Eq. 1.40 with Bishop's stress).
 
-Search: continuation from the in-situ state (gravity loading with unreduced strengths; with stronger ones if the
-slope does not stand at F = F_start), F increased in growing steps until a trial fails; then the step is halved
-after every failure and kept after every success, each trial starting from the last *stable* state (plasticity is
-path dependent; the state of a failed trial is discarded), until a failure is confirmed by a step <= ``tol``
-from the last stable F_lo: the bracket [F_lo, F_hi] has F_hi - F_lo <= ``tol``. Unlike plain bisection, a large
-step that fails for numerical reasons does not cap the FoS (smaller steps may pass it).
+Search (issue 23): continuation from the in-situ state (gravity loading with unreduced strengths; with stronger
+ones if the slope does not stand at F = F_start, and then phi'_F - psi is kept: :meth:`PointParams.reduced`),
+F increased in growing steps. A step that does not converge (the iteration cap, divergence, local return-mapping
+failures: the *algorithm*) is retried from the last converged state with the sub-step halved; every converged
+sub-step is a stable state (F_lo). A trial *fails* (a *collapse* of the slope) only when
 
-Failure of a trial (both criteria are reported):
+* no equilibrium is found a sub-step <= ``retry_fraction`` x ``tol`` above a converged state, or
+* a converged step shows the displacement growth of a mechanism: its rate max|du|/dF exceeds ``growth`` x the
+  rate of the first step from the in-situ state (or its max|du| exceeds ``jump`` x the gravity displacement).
 
-* Newton non-convergence: ||R|| > rtol ||F_ext|| after ``max_it`` iterations, or divergence;
-* a displacement jump: max |u_F - u_lo| > ``jump`` x max |u_0| (u_0: the displacement of gravity loading).
+The bracket is monotone: after a failure at F_hi no F >= F_hi is tried again (the next targets are midpoints of
+[F_lo, F_hi], approached from F_lo with the same retries), so every F above a failed one fails and every F that
+stood is <= F_lo. Each trial records ``outcome`` (stands / retried / collapse), ``F_from``, its Newton reason and
+the displacement-rate ratio ``growth``; the result gives ``hi_reason`` (why F_hi failed) and ``growth_at_lo``.
 
 The result is FoS = (F_lo + F_hi)/2 with the bracket half-width (the FoS tolerance) and the solver tolerance.
 """
@@ -162,9 +165,9 @@ def _factor_of_safety(mech, opts: SRMOptions, initial: dict | None, label: str) 
         units of the gravity displacement (kept from the former criterion)."""
         nonlocal rate0
         rate = info.du_max / max(dF, 1e-12)
-        if rate0 is None:
-            rate0 = max(rate, 1e-30)
-        g = rate / rate0
+        if rate0 is None and rate > 1e-3 * u0:
+            rate0 = rate    # the first step that moves (a step inside the elastic range moves nothing)
+        g = rate / rate0 if rate0 is not None else 0.0
         trials[-1]["growth"] = g
         if g > opts.growth:
             return f"collapse: displacement rate {g:.3g} x that of the first step > growth = {opts.growth:g}"

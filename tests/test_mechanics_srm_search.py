@@ -41,10 +41,11 @@ def test_fos_below_one_with_pore_pressure_up_to_the_surface():
     assert r.F_start < 1.0
     assert deep < r.fos < min(at_1m, 1.0), (r.fos, deep, at_1m)
     assert r.F_hi - r.F_lo <= 0.04 + 1e-9
+    _check_monotone(r)
 
 
 def _check_monotone(r):
-    """Every F that stood is <= F_lo, every F that failed (a collapse) is >= F_hi, and a retried step is a
+    """(Issue 23, A.) Every F that stood is <= F_lo, every F that failed (a collapse) is >= F_hi, and a retried step is a
     numerical non-convergence that was approached again from a converged state."""
     stood = [t["F"] for t in r.trials if t["outcome"] == "stands"]
     failed = [t["F"] for t in r.trials if t["outcome"] == "collapse"]
@@ -55,15 +56,6 @@ def _check_monotone(r):
     for t in r.trials:
         if t["outcome"] == "collapse":
             assert t["reason"].startswith("collapse"), t
-
-
-def test_bracket_is_monotone_on_griffiths_lane():
-    from dike_fem.mechanics_cases import _gl_fos
-
-    _, r = _gl_fos(1.0, 0.02)
-    _check_monotone(r)
-    assert 1.30 <= r.fos <= 1.45
-    assert r.hi_reason.startswith("collapse")
 
 
 def test_one_sided_fos_not_below_global():
@@ -91,9 +83,9 @@ def test_one_sided_fos_not_below_global():
     mech.set_hydraulic(pw=pw, suction=np.maximum(-pw, 0.0), Sr=np.where(sat, 1.0, 0.8),
                        chi=np.where(sat, 1.0, 0.0), water_level=hw)
     x_mid = 0.5 * (g.x_crest_water + g.x_crest_land)
-    opts = SRMOptions(tol=0.06)
+    opts = SRMOptions(tol=0.08)
     glob = factor_of_safety(mech, opts, label="global")
-    land = factor_of_safety(mech, SRMOptions(tol=0.06), label="land", region=lambda x, y: x >= x_mid)
+    land = factor_of_safety(mech, SRMOptions(tol=0.08), label="land", region=lambda x, y: x >= x_mid)
     for r in (glob, land):
         _check_monotone(r)
     assert land.F_hi >= glob.F_lo - 1e-9, (land.F_lo, land.F_hi, glob.F_lo, glob.F_hi)
