@@ -42,6 +42,29 @@ def test_measures_of_a_young_laplace_field():
     assert prof.half_distance == pytest.approx(R + 2.0)
 
 
+def test_sharp_volume_and_bridge_through_neck():
+    """Issue #19: the volume of the phi > 1/2 body of a Young-Laplace field is the bridge's volume, and the
+    Young-Laplace bridge through its neck with its H gives back its contact angle, gap and volume."""
+    from rev_sim.lbm.bridge import bridge_through_neck, sharp_volume
+
+    phi, solid, ca, cb, R, b = _yl_field()
+    # the field without its cut at the contact lines: the meridian continued at the contact radius (beyond the
+    # contact line, and up to the centres, that is inside the spheres), so that the interpolation near the contact line sees no step
+    x, y = b.profile(400)
+    idx = np.indices(phi.shape).astype(float)
+    yp = np.interp(idx[0] - 50.0, x, y)
+    phi = (0.5 + 0.5 * np.tanh(2 * (yp - np.hypot(idx[1] - 25, idx[2] - 25)) / W)) * (np.abs(idx[0] - 50.0) <= R + 2)
+    phi = phi.astype(np.float32)
+    body = (phi > 0.5) & (solid < 0)
+    assert sharp_volume(phi, solid, body, [ca, cb], [R, R]) == pytest.approx(b.V, rel=0.01)
+    t = bridge_through_neck(b.neck, b.H, R, 0.5 * (cb[0] - ca[0]))
+    assert math.degrees(t["theta"]) == pytest.approx(25.0, abs=1e-3)
+    assert t["D"] == pytest.approx(4.0, rel=1e-5)
+    assert t["V"] == pytest.approx(b.V, rel=1e-5)
+    assert t["F"] == pytest.approx(b.force, rel=1e-5)
+    assert math.isnan(bridge_through_neck(b.neck, math.nan, R, 0.5 * (cb[0] - ca[0]))["theta"])
+
+
 def test_liquid_clusters_count_and_volume():
     from rev_sim.lbm import init as I
 
@@ -81,4 +104,8 @@ def test_lbm_doublet_end_to_end():
     assert r["F_delta_L0"] > 0 and r["Fp_delta"] > 0  # attraction; suction in the bridge at this small gap
     assert r["Fb_delta_L0"] == pytest.approx(r["F_delta_L0"], rel=0.02)
     assert 0.5 * r["F_yl"] < r["F_delta_L0"] < 1.05 * r["F_yl"]
+    # issue #19: the phi > 1/2 body holds less than the bridge's water (diffuse-interface excess at the contact
+    # lines); the Young-Laplace bridge of that volume is the doublet case's reference
+    assert 0.3 * r["V_bridge"] < r["V_sharp"] < r["V_bridge"]
+    assert 0.5 * r["F_yl_sharp"] < r["F_delta_L0"] < 1.3 * r["F_yl_sharp"]
     assert r["F_stress_L0"] == pytest.approx(r["F_delta_L0"], rel=0.1)

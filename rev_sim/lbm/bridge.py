@@ -328,3 +328,70 @@ def liquid_clusters(phi: np.ndarray, solid: np.ndarray, W: float, *, level: floa
     grains = [grains[k] for k in keep]
     outside = total - float(sum(vols))
     return LiquidClusters(lab.astype(np.int32), np.array(vols), grains, outside, n_frag)
+
+
+def sharp_volume(phi: np.ndarray, solid: np.ndarray, body: np.ndarray, centres, radii, *, level: float = 0.5,
+                 sub: int = 4, pad: int = 2) -> float:
+    """Volume (lu^3) of the sharp liquid body {phi > level} outside the given spheres, within the bounding box of
+    the node mask ``body`` (e.g. one cluster of :func:`liquid_clusters`) grown by ``pad`` nodes (issue #19).
+
+    phi is interpolated trilinearly on a ``sub`` x ``sub`` x ``sub`` sub-grid of every node cell; sub-points inside
+    a sphere |x - c| <= r (the half-way bounce-back wall of a voxel sphere on cell-centred c) are not counted.
+    Solid nodes next to the fluid carry the wetting condition's ghost phi, so near the wall the interpolation
+    extrapolates the interface profile. On a tanh field of the distance to a Young-Laplace meridian the result is
+    the bridge's volume to 0.1 % (R = 24-53 lu).
+
+    This is the volume of the bridge the phase field represents: sum(phi) (its water, ``LiquidClusters.volumes``)
+    exceeds it by the diffuse-interface excess, mostly where the interface meets the wall at a small contact angle
+    (the interface's tail runs along the wall over W / sin(theta); about 0.1 W^2 cot(theta) per unit length of
+    contact line for a flat interface)."""
+    from scipy.ndimage import map_coordinates
+
+    phi = np.asarray(phi)
+    idx = np.argwhere(np.asarray(body))
+    if idx.size == 0:
+        return math.nan
+    shape = np.array(phi.shape)
+    lo = idx.min(0) - pad
+    hi = idx.max(0) + pad + 1
+    off = (np.arange(sub) + 0.5) / sub - 0.5
+    axes = [np.add.outer(np.arange(lo[a], hi[a]), off).ravel() for a in range(3)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    coords = [X.ravel(), Y.ravel(), Z.ravel()]
+    val = map_coordinates(phi.astype(np.float64), [np.mod(c, n) for c, n in zip(coords, shape)], order=1,
+                          mode="grid-wrap")
+    keep = val > level
+    for c, r in zip(np.asarray(centres, float).reshape(-1, 3), np.atleast_1d(np.asarray(radii, float))):
+        d2 = np.zeros(val.shape)
+        for a in range(3):
+            dd = coords[a] - c[a]
+            dd -= shape[a] * np.round(dd / shape[a])   # periodic minimum image
+            d2 += dd * dd
+        keep &= d2 > r * r
+    return float(np.count_nonzero(keep)) / sub ** 3
+
+
+def bridge_through_neck(neck: float, H: float, R: float, half_distance: float) -> dict:
+    """The Young-Laplace meridian through a measured neck y* with a measured mean curvature H (e.g.
+    -Delta p / gamma from the bulk pressures) between two equal spheres of radius R whose centres are
+    2 ``half_distance`` apart (lu): where it meets the spheres (filling angle delta, contact angle theta) and the
+    volume and gap of that Young-Laplace bridge (``theory.bridge_from_contact``; lu^3, lu). The implied theta is
+    the contact angle of the LBM bridge without fitting the wall-distorted part of its meridian; the implied
+    volume tells the bridge's own volume (compare with :func:`sharp_volume`). NaNs where the meridian does not
+    reach the sphere."""
+    from rev_sim import theory as T
+
+    nan = {"delta": math.nan, "theta": math.nan, "V": math.nan, "D": math.nan, "F": math.nan}
+    if not (math.isfinite(neck) and math.isfinite(H) and neck > 0):
+        return nan
+    try:
+        delta, theta = _contact(neck, H, R, half_distance)
+    except (ValueError, RuntimeError):
+        return nan
+    if not (math.isfinite(delta) and math.isfinite(theta)) or not (0.0 < theta < math.pi):
+        return dict(nan, delta=delta, theta=theta)
+    try:
+        b = T.bridge_from_contact(R, delta, H, theta, 1.0)
+    except (InputError, ValueError):
+        return dict(nan, delta=delta, theta=theta)
+    return {"delta": delta, "theta": theta, "V": b.V, "D": b.D, "F": b.force}

@@ -115,17 +115,13 @@ def _seed_droplets(shape, solid, centres_drops, volume_lu, W):
     return field(0.5 * (lo + hi)), 0.5 * (lo + hi)
 
 
-def doublet_run(R: float, D: float, V: float, theta_deg: float, cfg: dict, device: str = "cpu",
-                margin: int | None = None, margin_r: int | None = None, save: str | None = None) -> dict:
-    """One LBM doublet in lattice units: grains of radius R at gap D (lu), liquid volume V (lu^3).
+def doublet_setup(R: float, D: float, V: float, theta_deg: float, cfg: dict, device: str = "cpu",
+                  margin: int | None = None, margin_r: int | None = None):
+    """The doublet's solver with the seeded droplet: grains of radius R at gap D (lu), liquid volume V (lu^3).
 
-    Returns the forces on grain 0 (axial, attractive positive, in F / (gamma R) and lu), the bridge measures, the
-    Young-Laplace bridge of the measured volume, steps and convergence.
-    """
-    from rev_sim import theory as T
+    Returns (sim, ca, cb, prm, r0): the solver, the two centres (lu), the lattice parameters and the radius of the
+    seeded droplet. Shared by :func:`doublet_run` and ``bench/doublet_diagnostics.py``."""
     from rev_sim.lbm import geometry as G
-    from rev_sim.lbm.bridge import bridge_measures, liquid_clusters
-    from rev_sim.lbm.forces import solver_forces
     from rev_sim.lbm.solver import PhaseFieldLBM
 
     prm = _params(cfg)
@@ -146,6 +142,23 @@ def doublet_run(R: float, D: float, V: float, theta_deg: float, cfg: dict, devic
     solid = sim.solid.numpy()
     phi0, r0 = _seed_droplets(shape, solid, [0.5 * (ca + cb)], V, W)
     sim.set_phi(phi0)
+    return sim, ca, cb, prm, r0
+
+
+def doublet_run(R: float, D: float, V: float, theta_deg: float, cfg: dict, device: str = "cpu",
+                margin: int | None = None, margin_r: int | None = None, save: str | None = None) -> dict:
+    """One LBM doublet in lattice units: grains of radius R at gap D (lu), liquid volume V (lu^3).
+
+    Returns the forces on grain 0 (axial, attractive positive, in F / (gamma R) and lu), the bridge measures, the
+    Young-Laplace bridge of the measured volume, steps and convergence.
+    """
+    from rev_sim import theory as T
+    from rev_sim.lbm.bridge import bridge_measures, bridge_through_neck, liquid_clusters, sharp_volume
+    from rev_sim.lbm.forces import solver_forces
+
+    W = cfg["W"]
+    sim, ca, cb, prm, r0 = doublet_setup(R, D, V, theta_deg, cfg, device=device, margin=margin, margin_r=margin_r)
+    shape = sim.shape
 
     def fx(s):
         return float(solver_forces(s, tension="delta").F[0, 0])
@@ -173,16 +186,32 @@ def doublet_run(R: float, D: float, V: float, theta_deg: float, cfg: dict, devic
                 out["n_skipped"] = int(f.n_skipped.sum())
     try:
         m = bridge_measures(st["phi"], st["solid"], ca, cb, R, p=st["p"], gamma=prm.gamma, W=W, wall_margin=1.0)
-        out.update(neck=m.neck, H_fit=m.H_fit * R, H_p=m.H_pressure * R, delta=m.delta, theta=m.theta,
-                   fit_rms=m.fit_rms, profile_s=m.profile.s.tolist(), profile_y=m.profile.y.tolist())
+        out.update(neck=m.neck, neck_sampled=m.neck_sampled, H_fit=m.H_fit * R, H_p=m.H_pressure * R, delta=m.delta,
+                   theta=m.theta, fit_rms=m.fit_rms, profile_s=m.profile.s.tolist(), profile_y=m.profile.y.tolist())
     except Exception as e:  # noqa: BLE001 - reported, not hidden: no measurable bridge
-        out.update(neck=math.nan, H_fit=math.nan, H_p=math.nan, delta=math.nan, theta=math.nan, measure_error=str(e))
+        out.update(neck=math.nan, neck_sampled=math.nan, H_fit=math.nan, H_p=math.nan, delta=math.nan,
+                   theta=math.nan, measure_error=str(e))
     out["H_p_direct"] = _pressure_H(st, prm.gamma) * R
     cl = liquid_clusters(st["phi"], st["solid"], W, n_grains=2)
-    both = [v for v, g in zip(cl.volumes, cl.grains) if g == {0, 1}]
-    out["V_bridge"] = Vb = float(max(both)) if both else math.nan
+    both = [k for k, g in enumerate(cl.grains) if g == {0, 1}]
+    kb = max(both, key=lambda k: cl.volumes[k]) if both else None
+    out["V_bridge"] = Vb = float(cl.volumes[kb]) if kb is not None else math.nan
     out["V_outside"] = cl.outside
     out["n_clusters"] = cl.n
+    # issue #19: the Young-Laplace bridge of the bridge's own volume, the sharp body {phi > 1/2} (sharp_volume):
+    # its water sum(phi) (V_bridge, the volume of F_yl) exceeds it by the diffuse-interface excess at the contact
+    # lines (~0.1 W^2 cot(theta) per unit length of contact line): 31-47 % of V_sharp at R = 16 lu, W = 4, an
+    # estimated 10-20 % at R = 53 lu, W = 5 (docs/capillary.md, "Thin bridges"). F_yl_sharp is the reference of the
+    # doublet case's force metric; F_yl (at the water volume) is reported beside it.
+    out["V_sharp"] = Vs = (sharp_volume(st["phi"], st["solid"], cl.labels == kb + 1, [ca, cb], [R, R])
+                           if kb is not None else math.nan)
+    out["water_excess"] = Vb / Vs - 1 if kb is not None and Vs > 0 else math.nan
+    # the Young-Laplace bridge through the measured neck with H = -dp/gamma: its contact angle and volume
+    if math.isfinite(out["neck_sampled"]) and math.isfinite(out["H_p_direct"]):
+        thr = bridge_through_neck(out["neck_sampled"], out["H_p_direct"] / R, R, 0.5 * (cb[0] - ca[0]))
+        out.update(theta_neck=thr["theta"], V_neck=thr["V"], F_neck=thr["F"] / R)
+    else:
+        out.update(theta_neck=math.nan, V_neck=math.nan, F_neck=math.nan)
     try:
         b = T.solve_bridge(R, D, Vb, math.radians(theta_deg), 1.0)
         out.update(F_yl=b.force / R, Fp_yl=b.force_pressure / R, Fg_yl=b.force_tension / R, H_yl=b.H * R,
@@ -193,6 +222,13 @@ def doublet_run(R: float, D: float, V: float, theta_deg: float, cfg: dict, devic
     except Exception as e:  # noqa: BLE001 - reported in the result, the metric then fails
         out.update(F_yl=math.nan, Fp_yl=math.nan, Fg_yl=math.nan, H_yl=math.nan, neck_yl=math.nan, yl_error=str(e))
     out.setdefault("F_yl_theta_fit", math.nan)
+    try:
+        b = T.solve_bridge(R, D, Vs, math.radians(theta_deg), 1.0)
+        out.update(F_yl_sharp=b.force / R, Fp_yl_sharp=b.force_pressure / R, Fg_yl_sharp=b.force_tension / R,
+                   H_yl_sharp=b.H * R, neck_yl_sharp=b.neck, yl_sharp_profile=[v.tolist() for v in b.profile(100)])
+    except Exception as e:  # noqa: BLE001 - reported in the result, the metric then fails
+        out.update(F_yl_sharp=math.nan, Fp_yl_sharp=math.nan, Fg_yl_sharp=math.nan, H_yl_sharp=math.nan,
+                   neck_yl_sharp=math.nan, yl_sharp_error=str(e))
     return out
 
 
@@ -351,20 +387,36 @@ def doublet(ctx) -> None:
             runs.append(r)
             tag = f"V{Vul:g}uL_D{Dmm:g}mm"
             gR = GAMMA_W * R_PHYS  # F / (gamma R) -> N for water, R = 4 mm (same as F_lu * C_F)
-            ctx.metric(f"F_{tag}", r["F_delta_L0"] * gR * 1e3, reference=r["F_yl"] * gR * 1e3, unit="mN",
+            # reference (issue #19): the Young-Laplace bridge of the bridge's own volume, the phi > 1/2 body
+            ctx.metric(f"F_{tag}", r["F_delta_L0"] * gR * 1e3, reference=r["F_yl_sharp"] * gR * 1e3, unit="mN",
                        tol=cfg["force_tol"], kind="rel")
-            ctx.metric(f"F_p_{tag}", r["Fp_delta"] * gR * 1e3, reference=r["Fp_yl"] * gR * 1e3, unit="mN")
-            ctx.metric(f"F_gamma_{tag}", r["Fg_delta"] * gR * 1e3, reference=r["Fg_yl"] * gR * 1e3, unit="mN")
-            ctx.metric(f"F_stress_form_{tag}", r["F_stress_L0"] * gR * 1e3, reference=r["F_yl"] * gR * 1e3, unit="mN")
+            ctx.metric(f"F_p_{tag}", r["Fp_delta"] * gR * 1e3, reference=r["Fp_yl_sharp"] * gR * 1e3, unit="mN")
+            ctx.metric(f"F_gamma_{tag}", r["Fg_delta"] * gR * 1e3, reference=r["Fg_yl_sharp"] * gR * 1e3, unit="mN")
+            ctx.metric(f"F_stress_form_{tag}", r["F_stress_L0"] * gR * 1e3, reference=r["F_yl_sharp"] * gR * 1e3,
+                       unit="mN")
+            # the same force against the Young-Laplace bridge of the bridge's water sum(phi) (the reference before
+            # issue #19): the gap is the diffuse-interface water excess (water_excess = V_water / V_sharp - 1)
+            ctx.metric(f"F_vs_water_volume_{tag}", r["F_delta_L0"] * gR * 1e3, reference=r["F_yl"] * gR * 1e3,
+                       unit="mN")
+            ctx.metric(f"water_excess_{tag}", r["water_excess"], unit="-")
+            ctx.metric(f"V_sharp_{tag}", r["V_sharp"] * dx ** 3 * 1e9, unit="uL")
+            ctx.metric(f"V_water_{tag}", r["V_bridge"] * dx ** 3 * 1e9, unit="uL")
+            # 2 pi gamma y* - pi y*^2 dp with the sampled neck and the bulk dp: an integration-free force
+            ctx.metric(f"F_neck_formula_{tag}", r["F_neck"] * gR * 1e3, reference=r["F_delta_L0"] * gR * 1e3,
+                       unit="mN")
+            # the contact angle of the Young-Laplace bridge through the measured neck with H = -dp/gamma
+            ctx.metric(f"theta_neck_{tag}", math.degrees(r["theta_neck"]), reference=THETA_DOUBLET, unit="deg")
             # the total force on Omega one node further out: equal at equilibrium up to discretisation (a
             # diagnostic at ci, 3-4 % at R = 16 lu; held to 1 % at paper size)
             ctx.metric(f"F_layer1_vs_layer0_{tag}", abs(r["F_delta_L1"] / r["F_delta_L0"] - 1), unit="-",
                        tol=cfg["layer_tol"])
             ctx.metric(f"F_action_reaction_{tag}", abs(r["Fb_delta_L0"] / r["F_delta_L0"] - 1), unit="-", tol=0.01)
-            ctx.metric(f"H_pressure_{tag}", r["H_p_direct"] / R / dx * 1e-3, reference=r["H_yl"] / R / dx * 1e-3,
+            ctx.metric(f"H_pressure_{tag}", r["H_p_direct"] / R / dx * 1e-3, reference=r["H_yl_sharp"] / R / dx * 1e-3,
                        unit="1/mm")
-            ctx.metric(f"H_fit_{tag}", r["H_fit"] / R / dx * 1e-3, reference=r["H_yl"] / R / dx * 1e-3, unit="1/mm")
-            ctx.metric(f"neck_{tag}", r["neck"] * dx * 1e3, reference=r["neck_yl"] * dx * 1e3, unit="mm")
+            ctx.metric(f"H_fit_{tag}", r["H_fit"] / R / dx * 1e-3, reference=r["H_yl_sharp"] / R / dx * 1e-3,
+                       unit="1/mm")
+            ctx.metric(f"neck_{tag}", r["neck_sampled"] * dx * 1e3, reference=r["neck_yl_sharp"] * dx * 1e3,
+                       unit="mm")
             ctx.metric(f"theta_fit_{tag}", math.degrees(r["theta"]), reference=THETA_DOUBLET, unit="deg")
             ctx.metric(f"steps_{tag}", r["steps"], unit="steps")
             ctx.check(f"converged_{tag}", bool(r["converged"]))
