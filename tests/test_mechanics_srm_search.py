@@ -69,7 +69,7 @@ def test_one_sided_fos_not_below_global():
 
     H = 5.0
     g = DikeGeometry(height=H, crest_width=3.0, slope_water=3.0, slope_land=2.0, foundation_depth=2.0,
-                     foundation_extent_water=6.0, foundation_extent_land=6.0, h_fine=1.0, h_coarse=2.5)
+                     foundation_extent_water=6.0, foundation_extent_land=6.0, h_fine=1.2, h_coarse=2.5)
     bundle = mesh_from_builder(build_dike, g)
     mc = MohrCoulomb(E=2e7, nu=0.3, c=4e3, phi_deg=30.0, psi_deg=0.0)
     mats = {z: ZoneMaterial(mc, gamma_dry=16e3, porosity=0.35) for z in (1, 2)}
@@ -83,9 +83,9 @@ def test_one_sided_fos_not_below_global():
     mech.set_hydraulic(pw=pw, suction=np.maximum(-pw, 0.0), Sr=np.where(sat, 1.0, 0.8),
                        chi=np.where(sat, 1.0, 0.0), water_level=hw)
     x_mid = 0.5 * (g.x_crest_water + g.x_crest_land)
-    opts = SRMOptions(tol=0.08)
+    opts = SRMOptions(tol=0.08, retry_fraction=0.5)
     glob = factor_of_safety(mech, opts, label="global")
-    land = factor_of_safety(mech, SRMOptions(tol=0.08), label="land", region=lambda x, y: x >= x_mid)
+    land = factor_of_safety(mech, SRMOptions(tol=0.08, retry_fraction=0.5), label="land", region=lambda x, y: x >= x_mid)
     for r in (glob, land):
         _check_monotone(r)
     assert land.F_hi >= glob.F_lo - 1e-9, (land.F_lo, land.F_hi, glob.F_lo, glob.F_hi)
