@@ -1,7 +1,7 @@
 # rev2dike: the two commands.
 #   make demo   set up .venv (first time: a few minutes) and run the demo analysis
 #   make test   set up .venv and run the tests that fit CI
-# Other targets: make setup, make validate (the CI subset of the validations, ~10 min), make validate-full
+# Other targets: make setup, make validate (the CI subset of the validations, ~14 min), make validate-full
 # (every CI-size validation, ~1 h on 2 cores), make docs-cli, make clean.
 
 SHELL := /bin/bash
