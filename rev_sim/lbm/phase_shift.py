@@ -87,14 +87,10 @@ def _restore_kernels():
                 wp.atomic_add(out, 0, wp.float64(band[i, j, k]) * ph * (wp.float64(1.0) - ph))
                 wp.atomic_add(out, 1, ph)
 
-        @wp.kernel
-        def mark_band(band: wp.array3d(dtype=wp.float32), centres: wp.array(dtype=wp.vec3),
-                      radii: wp.array(dtype=wp.float32), reach: float, half: int):
-            """band = 1 on the nodes within r_g + reach of grain g (periodic), one thread per bounding-box cell."""
-            gi, cell = wp.tid()
+        @wp.func
+        def _mark_cell(band: wp.array3d(dtype=wp.float32), c: wp.vec3, rr: float, cell: int, half: int):
+            """band = 1 at bounding-box cell ``cell`` of the grain at c when it lies within rr of c (periodic)."""
             n = 2 * half + 1
-            c = centres[gi]
-            rr = radii[gi] + reach
             nx = band.shape[0]
             ny = band.shape[1]
             nz = band.shape[2]
@@ -114,6 +110,13 @@ def _restore_kernels():
                 band[((ix % nx) + nx) % nx, ((iy % ny) + ny) % ny, ((iz % nz) + nz) % nz] = 1.0
 
         @wp.kernel
+        def mark_band(band: wp.array3d(dtype=wp.float32), centres: wp.array(dtype=wp.vec3),
+                      radii: wp.array(dtype=wp.float32), reach: float, half: int):
+            """band = 1 on the nodes within r_g + reach of grain g (periodic), one thread per bounding-box cell."""
+            gi, cell = wp.tid()
+            _mark_cell(band, centres[gi], radii[gi] + reach, cell, half)
+
+        @wp.kernel
         def mark_band_moved(band: wp.array3d(dtype=wp.float32), centres: wp.array(dtype=wp.vec3),
                             centres_old: wp.array(dtype=wp.vec3), radii: wp.array(dtype=wp.float32), reach: float,
                             half: int):
@@ -124,25 +127,7 @@ def _restore_kernels():
             co = centres_old[gi]
             if not (wp.abs(c[0] - co[0]) > 1.0e-6 or wp.abs(c[1] - co[1]) > 1.0e-6 or wp.abs(c[2] - co[2]) > 1.0e-6):
                 return
-            n = 2 * half + 1
-            rr = radii[gi] + reach
-            nx = band.shape[0]
-            ny = band.shape[1]
-            nz = band.shape[2]
-            ix = int(wp.floor(c[0] + 0.5)) + cell // (n * n) - half
-            iy = int(wp.floor(c[1] + 0.5)) + (cell // n) % n - half
-            iz = int(wp.floor(c[2] + 0.5)) + cell % n - half
-            fx = float(nx)
-            fy = float(ny)
-            fz = float(nz)
-            dx = float(ix) - c[0]
-            dy = float(iy) - c[1]
-            dz = float(iz) - c[2]
-            dx = dx - fx * wp.round(dx / fx)
-            dy = dy - fy * wp.round(dy / fy)
-            dz = dz - fz * wp.round(dz / fz)
-            if dx * dx + dy * dy + dz * dz <= rr * rr:
-                band[((ix % nx) + nx) % nx, ((iy % ny) + ny) % ny, ((iz % nz) + nz) % nz] = 1.0
+            _mark_cell(band, c, radii[gi] + reach, cell, half)
 
         @wp.func
         def _next_shift(rep: wp.array(dtype=wp.float64), o: int, rtol: wp.float64, max_sub: int, four_W: wp.float64):
